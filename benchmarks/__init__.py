@@ -1,0 +1,1 @@
+"""graspopt benchmarks: micro-benchmarks (``python -m benchmarks.bench_*``) and method studies."""

@@ -1,0 +1,275 @@
+"""Point contacts with Coulomb friction: validation, the grasp matrix and friction cones.
+
+Conventions (see ``DESIGN.md``)
+-------------------------------
+* SI units. Per-contact vectors are ``(n, 3)`` arrays.
+* A contact normal ``a_i`` is a unit vector pointing INTO the object: the direction in which
+  the finger pushes.
+* A contact force ``f_i`` is the force applied BY finger ``i`` ON the object.
+* The external wrench ``w = (F, M)`` acts on the object besides the fingers, its moment about the
+  world origin unless an origin is given. The fingers balance it: ``G f + w = 0``.
+* Hard-finger Coulomb cone: ``||f_t|| <= mu f_n`` with ``f_n = a . f``; its half-angle is
+  ``atan(mu)``, so a unit direction ``e`` is inside when ``a . e >= 1 / sqrt(1 + mu^2)``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .errors import GraspError
+
+__all__ = [
+    "Contacts",
+    "angular_margin",
+    "cone_cosine",
+    "friction_margin",
+    "grasp_matrix",
+    "in_friction_cone",
+    "manipulating_forces",
+    "skew",
+]
+
+# Below this norm a normal cannot be normalised meaningfully.
+_MIN_NORMAL_NORM = 1e-12
+
+
+def _as_vectors(value, name: str, n: int | None = None) -> np.ndarray:
+    """Validate an ``(n, 3)`` array of finite floats, naming the field and contact on error."""
+    try:
+        arr = np.array(value, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise GraspError(f"{name} must be an (n, 3) array of numbers: {exc}") from None
+    if arr.ndim != 2 or arr.shape[1] != 3:
+        raise GraspError(f"{name} must have shape (n, 3), got {arr.shape}")
+    if n is not None and arr.shape[0] != n:
+        raise GraspError(f"{name} has {arr.shape[0]} rows, expected {n} (one per contact)")
+    bad = ~np.isfinite(arr).all(axis=1)
+    if bad.any():
+        i = int(np.flatnonzero(bad)[0])
+        raise GraspError(f"{name}[{i}] is not finite: {arr[i].tolist()}")
+    return arr
+
+
+def skew(v: np.ndarray) -> np.ndarray:
+    """Cross-product matrices: ``skew(v) @ x == cross(v, x)``.
+
+    Parameters
+    ----------
+    v : (..., 3) float
+
+    Returns
+    -------
+    (..., 3, 3) float
+    """
+    v = np.asarray(v, dtype=float)
+    out = np.zeros((*v.shape[:-1], 3, 3))
+    out[..., 0, 1], out[..., 0, 2] = -v[..., 2], v[..., 1]
+    out[..., 1, 0], out[..., 1, 2] = v[..., 2], -v[..., 0]
+    out[..., 2, 0], out[..., 2, 1] = -v[..., 1], v[..., 0]
+    return out
+
+
+def grasp_matrix(points, origin=None) -> np.ndarray:
+    r"""The grasp matrix of hard-finger point contacts.
+
+    .. math:: G = \begin{bmatrix} I & \cdots & I \\ [r_1 - o]_\times & \cdots & [r_n - o]_\times
+              \end{bmatrix}
+
+    so that ``G @ f.ravel()`` is the net wrench ``(F, M)`` of the contact forces ``f (n, 3)``,
+    the moment taken about ``origin``.
+
+    Parameters
+    ----------
+    points : (n, 3) float
+        Contact points.
+    origin : (3,) float, optional
+        Moment reference point; the world origin when omitted.
+
+    Returns
+    -------
+    (6, 3n) float
+    """
+    r = _as_vectors(points, "points")
+    if origin is not None:
+        o = np.asarray(origin, dtype=float)
+        if o.shape != (3,) or not np.isfinite(o).all():
+            raise GraspError(f"origin must be a finite (3,) vector, got {np.asarray(origin)!r}")
+        r = r - o
+    n = r.shape[0]
+    G = np.zeros((6, 3 * n))
+    G[:3] = np.tile(np.eye(3), n)
+    G[3:] = skew(r).transpose(1, 0, 2).reshape(3, 3 * n)
+    return G
+
+
+def manipulating_forces(points, wrench, origin=None) -> np.ndarray:
+    r"""Finger forces that balance ``wrench`` with no internal component.
+
+    The minimum-norm solution of ``G f = -w``: ``f = -G^+ w``. It is orthogonal to the null
+    space of ``G`` (the internal forces), which is Hollerbach and Narasimhan's decomposition.
+
+    Parameters
+    ----------
+    points : (n, 3) float
+    wrench : (6,) float
+        External wrench ``(F, M)`` on the object, moment about ``origin`` (world origin default).
+
+    Returns
+    -------
+    (n, 3) float
+    """
+    w = np.asarray(wrench, dtype=float)
+    if w.shape != (6,):
+        raise GraspError(f"wrench must have shape (6,), got {w.shape}")
+    if not np.isfinite(w).all():
+        raise GraspError(f"wrench is not finite: {w.tolist()}")
+    G = grasp_matrix(points, origin)
+    f, *_ = np.linalg.lstsq(G, -w, rcond=None)
+    return f.reshape(-1, 3)
+
+
+def cone_cosine(mu) -> np.ndarray:
+    """Cosine of the friction cone's half-angle, ``1 / sqrt(1 + mu^2)``."""
+    mu = np.asarray(mu, dtype=float)
+    return 1.0 / np.sqrt(1.0 + mu * mu)
+
+
+def _split(forces, normals):
+    f = np.asarray(forces, dtype=float)
+    a = np.asarray(normals, dtype=float)
+    fn = np.einsum("...i,...i->...", f, a)
+    ft = f - fn[..., None] * a
+    return fn, np.linalg.norm(ft, axis=-1)
+
+
+def friction_margin(forces, normals, mu) -> np.ndarray:
+    """Force margin ``mu f_n - ||f_t||`` per contact, in newtons; ``>= 0`` inside the cone.
+
+    Parameters
+    ----------
+    forces, normals : (..., n, 3) float
+        Normals of unit length, pointing into the object.
+    mu : float or (n,) float
+
+    Returns
+    -------
+    (..., n) float
+    """
+    fn, ft = _split(forces, normals)
+    return np.asarray(mu, dtype=float) * fn - ft
+
+
+def angular_margin(forces, normals, mu) -> np.ndarray:
+    """Angle margin ``atan(mu) - angle(f, a)`` per contact, in radians; ``>= 0`` inside.
+
+    A zero force has no direction: its margin is ``atan(mu)`` by convention, the cone's
+    half-angle, since a zero force is inside every cone.
+    """
+    fn, ft = _split(forces, normals)
+    angle = np.arctan2(ft, fn)
+    return np.arctan(np.asarray(mu, dtype=float)) - angle
+
+
+def in_friction_cone(forces, normals, mu, tol: float = 1e-9) -> np.ndarray:
+    """Whether each force is inside its cone, within ``tol`` newtons of force margin."""
+    return friction_margin(forces, normals, mu) >= -tol
+
+
+@dataclass(frozen=True, eq=False)
+class Contacts:
+    """Frictional point contacts on an object.
+
+    Parameters
+    ----------
+    points : (n, 3) float
+        Contact points, metres.
+    normals : (n, 3) float
+        Contact normals pointing INTO the object; normalised on construction.
+    mu : float or (n,) float
+        Coulomb friction coefficient(s), each ``> 0``.
+
+    Raises
+    ------
+    GraspError
+        On a wrong shape, a non-finite value, a zero normal or ``mu <= 0``; the message names
+        the field and the contact index.
+    """
+
+    points: np.ndarray
+    normals: np.ndarray
+    mu: np.ndarray
+
+    def __init__(self, points, normals, mu=0.5):
+        p = _as_vectors(points, "points")
+        if p.shape[0] == 0:
+            raise GraspError("points is empty: a grasp needs at least one contact")
+        a = _as_vectors(normals, "normals", p.shape[0])
+        norms = np.linalg.norm(a, axis=1)
+        small = norms < _MIN_NORMAL_NORM
+        if small.any():
+            i = int(np.flatnonzero(small)[0])
+            raise GraspError(f"normals[{i}] is zero: {a[i].tolist()}")
+        m = np.array(mu, dtype=float)
+        if m.ndim == 0:
+            m = np.full(p.shape[0], float(m))
+        if m.shape != (p.shape[0],):
+            raise GraspError(f"mu must be a scalar or have shape ({p.shape[0]},), got {m.shape}")
+        bad = ~(np.isfinite(m) & (m > 0))
+        if bad.any():
+            i = int(np.flatnonzero(bad)[0])
+            raise GraspError(f"mu[{i}] must be finite and > 0, got {m[i]}")
+        for name, arr in (("points", p), ("normals", a / norms[:, None]), ("mu", m)):
+            arr.setflags(write=False)
+            object.__setattr__(self, name, arr)
+
+    @property
+    def n(self) -> int:
+        """Number of contacts."""
+        return self.points.shape[0]
+
+    def __len__(self) -> int:
+        return self.n
+
+    def __repr__(self) -> str:
+        return f"Contacts(n={self.n}, mu={self.mu.tolist()})"
+
+    def grasp_matrix(self, origin=None) -> np.ndarray:
+        """``(6, 3n)`` grasp matrix, moments about ``origin`` (world origin default)."""
+        return grasp_matrix(self.points, origin)
+
+    def normal_forces(self, forces) -> np.ndarray:
+        """``(n,)`` normal components ``a_i . f_i`` of ``forces (n, 3)``."""
+        return np.einsum("ij,ij->i", self._forces(forces), self.normals)
+
+    def friction_margin(self, forces) -> np.ndarray:
+        """``(n,)`` force margins ``mu f_n - ||f_t||`` (newtons, ``>= 0`` inside)."""
+        return friction_margin(self._forces(forces), self.normals, self.mu)
+
+    def angular_margin(self, forces) -> np.ndarray:
+        """``(n,)`` angle margins ``atan(mu) - angle(f, a)`` (radians, ``>= 0`` inside)."""
+        return angular_margin(self._forces(forces), self.normals, self.mu)
+
+    def in_cone(self, forces, tol: float = 1e-9) -> np.ndarray:
+        """``(n,)`` bool: each force inside its cone within ``tol`` newtons of margin."""
+        return self.friction_margin(forces) >= -tol
+
+    def transformed(self, rotation, translation=None) -> Contacts:
+        """The same contacts after the rigid motion ``x -> R x + t``."""
+        R = np.asarray(rotation, dtype=float)
+        if R.shape != (3, 3) or not np.allclose(R @ R.T, np.eye(3), atol=1e-9):
+            raise GraspError("rotation must be a (3, 3) orthonormal matrix")
+        t = np.zeros(3) if translation is None else np.asarray(translation, dtype=float)
+        return Contacts(self.points @ R.T + t, self.normals @ R.T, self.mu)
+
+    def subset(self, indices) -> Contacts:
+        """The contacts at ``indices``, in that order."""
+        idx = np.asarray(indices, dtype=int)
+        return Contacts(self.points[idx], self.normals[idx], self.mu[idx])
+
+    def _forces(self, forces) -> np.ndarray:
+        f = np.asarray(forces, dtype=float)
+        if f.shape != self.points.shape:
+            raise GraspError(f"forces must have shape {self.points.shape}, got {f.shape}")
+        return f
