@@ -45,6 +45,11 @@ _LAZY = {
     "estimate_pose": "vision",
     "load_object": "objects",
     "OBJECT_NAMES": "objects",
+    "plan": "planner",
+    "Grasp": "planner",
+    "PlanResult": "planner",
+    "simulate_hold": "sim",
+    "HoldResult": "sim",
 }
 
 __all__ = [

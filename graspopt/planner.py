@@ -1,0 +1,632 @@
+r"""From an object mesh to ranked, verified grasps on a hand.
+
+The pipeline, cheapest filter first:
+
+1. **Placements.** The object's centre of mass is put at the centre of the grasping fingers'
+   common workspace (sampled once per hand by forward kinematics), in a few orientations.
+2. **Candidates.** Surface points are sampled (trimesh); a point is *reachable* by a finger when
+   the fingertip centre it needs, ``r - rho a``, lies near that finger's sampled workspace
+   (a k-d tree query). Random triples, one reachable point per finger, are the candidates.
+3. **Pruning.** :func:`graspopt.incircle_grasp_batch` scores every triple at once by the smallest
+   angular friction margin of its incircle internal forces, using the mesh's face normals.
+4. **Per candidate, best first:** fingertip IK within joint limits; the normals measured by the
+   simulated cross-laser sensor aimed by the sensing fingers (or the face normals when
+   ``use_vision=False``); the force method with the grasp intensity under the torque limits
+   and the object's weight; a collision check of the hand's links against the object (coal);
+   then quality metrics.
+5. **Ranking** by the smallest multiple of the object's weight the grasp holds in any of the six
+   axis directions under the torque limits, ties broken by the Ferrari–Canny epsilon.
+
+Frames: everything is expressed in the hand's base frame. Gravity acts along ``-z`` of that
+frame by default (``gravity=(0, 0, -9.81)``): for the paper's hand the palm faces up and holds
+the object above it.
+"""
+
+from __future__ import annotations
+
+import math
+import weakref
+from collections import Counter
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .contacts import Contacts, angular_margin
+from .errors import GraspError
+
+__all__ = ["PLAN_METHODS", "Grasp", "PlanResult", "plan"]
+
+#: Force methods the planner accepts.
+PLAN_METHODS = ("incircle", "socp")
+
+# The objective the SOCP uses when the planner calls it: the most uniform friction margin.
+_SOCP_OBJECTIVE = "max_margin"
+# Contact points closer than this (beyond the two tip radii) would make the fingertips collide.
+_TIP_CLEARANCE = 0.004
+# Fingertip penetration allowed by the collision check, metres.
+_TIP_PENETRATION_TOL = 5e-4
+
+
+@dataclass(frozen=True, eq=False)
+class Grasp:
+    """A planned grasp, all quantities in the hand's base frame.
+
+    Attributes
+    ----------
+    object_pose : (4, 4) float
+        The object's pose in the hand frame (maps object coordinates to hand coordinates).
+    q : (nq,) float
+        The hand configuration: grasping fingers on their contacts, sensing fingers where they
+        took the last measurement.
+    contacts : Contacts
+        The contacts the plan used (measured normals when vision was used).
+    true_normals : (3, 3) float
+        The mesh's face normals at the contacts, into the object.
+    forces : (3, 3) float
+        Forces by the fingers on the object.
+    torques : (nv,) float
+        Joint torques holding the grasp, gravity included.
+    intensity : float or None
+        Grasp intensity (incircle method), or the SOCP's for its internal part.
+    metrics : dict
+        ``friction_margin`` (N), ``angular_margin`` (rad), ``torque_margin`` (1 - worst
+        ``|tau|/tau_max``), ``intensity_interval`` (dict), ``weight_multiple`` (dict, per
+        direction and ``min``), ``ferrari_canny``.
+    method : str
+    solution : ForceSolution
+    measurements : tuple or None
+        The sensor's measurements, one per contact, when vision was used.
+    """
+
+    object_pose: np.ndarray
+    q: np.ndarray
+    contacts: Contacts
+    true_normals: np.ndarray
+    forces: np.ndarray
+    torques: np.ndarray
+    intensity: float | None
+    metrics: dict
+    method: str
+    solution: object = field(repr=False)
+    measurements: tuple | None = field(default=None, repr=False)
+
+    @property
+    def score(self) -> tuple[float, float]:
+        """The ranking key: (smallest weight multiple, Ferrari–Canny epsilon)."""
+        return (self.metrics["weight_multiple"]["min"], self.metrics["ferrari_canny"])
+
+    def as_dict(self) -> dict:
+        """JSON-friendly form."""
+        return {
+            "method": self.method,
+            "object_pose": self.object_pose.tolist(),
+            "q": self.q.tolist(),
+            "contacts": {
+                "points": self.contacts.points.tolist(),
+                "normals": self.contacts.normals.tolist(),
+                "mu": self.contacts.mu.tolist(),
+                "true_normals": self.true_normals.tolist(),
+            },
+            "forces": self.forces.tolist(),
+            "torques": self.torques.tolist(),
+            "intensity": self.intensity,
+            "metrics": _jsonable(self.metrics),
+        }
+
+
+class PlanResult(Sequence):
+    """The grasps found, best first, with why candidates were rejected.
+
+    Attributes
+    ----------
+    grasps : list of Grasp
+    reason : str or None
+        Why no grasp was found (None when some were).
+    rejections : collections.Counter
+        Number of candidates dropped at each stage, by reason.
+    stats : dict
+        Candidate counts and timings per stage.
+    """
+
+    def __init__(self, grasps, reason, rejections, stats):
+        self.grasps = list(grasps)
+        self.reason = reason
+        self.rejections = rejections
+        self.stats = stats
+
+    def __getitem__(self, i):
+        return self.grasps[i]
+
+    def __len__(self) -> int:
+        return len(self.grasps)
+
+    def __repr__(self) -> str:
+        if not self.grasps:
+            return f"PlanResult(no grasp: {self.reason})"
+        return f"PlanResult({len(self.grasps)} grasps, best score {self.grasps[0].score})"
+
+    @property
+    def best(self) -> Grasp | None:
+        return self.grasps[0] if self.grasps else None
+
+
+def _jsonable(value):
+    if isinstance(value, dict):
+        return {k: _jsonable(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_jsonable(v) for v in value]
+    if isinstance(value, np.ndarray):
+        return _jsonable(value.tolist())
+    if isinstance(value, (float, np.floating)):
+        v = float(value)
+        return v if math.isfinite(v) else None
+    if isinstance(value, np.integer):
+        return int(value)
+    return value
+
+
+# ---------------------------------------------------------------------------------------------
+# The hand's workspace, sampled once per hand.
+
+
+@dataclass(frozen=True)
+class _Workspace:
+    fingers: tuple[str, ...]
+    clouds: tuple[np.ndarray, ...]  # (m, 3) fingertip centres per finger
+    trees: tuple  # scipy cKDTree per finger
+    spacing: float  # typical distance between neighbouring cloud points
+    centre: np.ndarray  # (3,) centre of the common workspace
+    span: float  # largest distance between two fingertips
+
+
+_WORKSPACES: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+
+
+def _workspace(hand, samples: int = 4000) -> _Workspace:
+    cached = _WORKSPACES.get(hand)
+    if cached is not None:
+        return cached
+    from scipy.spatial import cKDTree
+
+    rng = np.random.default_rng(12345)
+    fingers = tuple(hand.grasping_fingers[:3])
+    lo, hi = np.asarray(hand.lower, float), np.asarray(hand.upper, float)
+    q0 = hand.neutral()
+    qs = np.tile(q0, (samples, 1))
+    for name in fingers:
+        idx = hand.finger_dofs(name)
+        qs[:, idx] = rng.uniform(lo[idx], hi[idx], size=(samples, idx.size))
+    tips = np.array([hand.fingertip_positions(q)[: len(fingers)] for q in qs])  # (m, 3, 3)
+    clouds = tuple(np.ascontiguousarray(tips[:, i]) for i in range(len(fingers)))
+    trees = tuple(cKDTree(c) for c in clouds)
+    spacing = float(np.median([t.query(c, k=2)[0][:, 1].mean() for t, c in zip(trees, clouds)]))
+    centre = np.mean([c.mean(axis=0) for c in clouds], axis=0)
+    allpts = np.concatenate(clouds)
+    span = float(np.linalg.norm(allpts.max(axis=0) - allpts.min(axis=0)))
+    ws = _Workspace(fingers, clouds, trees, spacing, centre, span)
+    _WORKSPACES[hand] = ws
+    return ws
+
+
+# ---------------------------------------------------------------------------------------------
+# Placements and candidates.
+
+
+def _rotation(axis: str, angle: float) -> np.ndarray:
+    c, s = math.cos(angle), math.sin(angle)
+    if axis == "x":
+        return np.array([[1, 0, 0], [0, c, -s], [0, s, c]])
+    if axis == "y":
+        return np.array([[c, 0, s], [0, 1, 0], [-s, 0, c]])
+    return np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]])
+
+
+def _placements(mesh, ws: _Workspace, count: int) -> list[np.ndarray]:
+    """Object poses with the centre of mass at the workspace centre, in ``count`` orientations."""
+    tilts = [np.eye(3), _rotation("x", math.pi / 2), _rotation("y", math.pi / 2)]
+    yaws = [0.0, math.pi / 3, math.pi / 6, math.pi / 2]
+    poses = []
+    for yaw in yaws:
+        for tilt in tilts:
+            R = _rotation("z", yaw) @ tilt
+            T = np.eye(4)
+            T[:3, :3] = R
+            T[:3, 3] = ws.centre - R @ np.asarray(mesh.center_mass, dtype=float)
+            poses.append(T)
+            if len(poses) == count:
+                return poses
+    return poses
+
+
+def _transform(T, points=None, vectors=None):
+    out = []
+    if points is not None:
+        out.append(np.asarray(points) @ T[:3, :3].T + T[:3, 3])
+    if vectors is not None:
+        out.append(np.asarray(vectors) @ T[:3, :3].T)
+    return out if len(out) > 1 else out[0]
+
+
+def _candidate_triples(mesh, pose, ws, hand, n_triples, n_surface, rng):
+    """Random reachable contact triples on the placed mesh: points, normals (into the object)."""
+    import trimesh
+
+    pts, faces = trimesh.sample.sample_surface(mesh, n_surface, seed=int(rng.integers(2**31)))
+    normals = -np.asarray(mesh.face_normals)[faces]
+    pts, normals = _transform(pose, pts, normals)
+    reach_tol = max(3.0 * ws.spacing, 0.004)
+    reachable = []
+    for i, name in enumerate(ws.fingers):
+        rho = hand.fingers[name].tip_radius
+        dist, _ = ws.trees[i].query(pts - rho * normals, distance_upper_bound=reach_tol)
+        reachable.append(np.flatnonzero(np.isfinite(dist)))
+    if any(r.size == 0 for r in reachable):
+        missing = [ws.fingers[i] for i, r in enumerate(reachable) if r.size == 0]
+        return None, None, f"no surface point within reach of finger(s) {missing}"
+    idx = np.stack([rng.choice(r, size=n_triples) for r in reachable], axis=1)  # (B, 3)
+    P, A = pts[idx], normals[idx]
+    min_gap = 2 * max(hand.fingers[f].tip_radius for f in ws.fingers) + _TIP_CLEARANCE
+    gaps = np.linalg.norm(P[:, [0, 1, 2]] - P[:, [1, 2, 0]], axis=2).min(axis=1)
+    keep = gaps >= min_gap
+    if not keep.any():
+        return None, None, "every reachable triple puts two fingertips on top of each other"
+    return P[keep], A[keep], None
+
+
+# ---------------------------------------------------------------------------------------------
+# Collision check with coal.
+
+
+class _CollisionChecker:
+    """Hand links against the placed object: coal BVH of the mesh, pinocchio geometry placements."""
+
+    def __init__(self, hand, mesh, pose, contact_fingers):
+        import coal
+        import pinocchio as pin
+
+        self._coal, self._pin = coal, pin
+        self.hand = hand
+        self.geom_model = hand.collision_model
+        self.geom_data = self.geom_model.createData() if self.geom_model is not None else None
+        bvh = coal.BVHModelOBBRSS()
+        vertices = np.asarray(mesh.vertices, dtype=float)
+        faces = np.asarray(mesh.faces, dtype=np.int64)
+        bvh.beginModel(len(faces), len(vertices))
+        bvh.addVertices(vertices)
+        bvh.addTriangles(faces)
+        bvh.endModel()
+        self.object_geometry = bvh
+        self.object_placement = coal.Transform3s(pose[:3, :3].copy(), pose[:3, 3].copy())
+        tip_joints = {hand.model.frames[hand.model.getFrameId(hand.fingers[f].tip_frame)].parentJoint
+                      for f in contact_fingers}
+        self.skipped = (
+            set()
+            if self.geom_model is None
+            else {i for i, g in enumerate(self.geom_model.geometryObjects) if g.parentJoint in tip_joints}
+        )
+
+    def colliding_links(self, q) -> list[str]:
+        """Names of the hand geometries (fingertip links aside) that intersect the object."""
+        if self.geom_model is None:
+            return []
+        pin, coal = self._pin, self._coal
+        pin.updateGeometryPlacements(self.hand.model, self.hand.data, self.geom_model, self.geom_data, q)
+        hits = []
+        request = coal.CollisionRequest()
+        for i, g in enumerate(self.geom_model.geometryObjects):
+            if i in self.skipped:
+                continue
+            M = self.geom_data.oMg[i]
+            result = coal.CollisionResult()
+            if coal.collide(
+                g.geometry,
+                coal.Transform3s(M.rotation, M.translation),
+                self.object_geometry,
+                self.object_placement,
+                request,
+                result,
+            ):
+                hits.append(g.name)
+        return hits
+
+
+def _tip_penetration(mesh, pose, tips, radii) -> np.ndarray:
+    """How deep each fingertip sphere ``(3,)`` sinks into the placed mesh, metres (>= 0)."""
+    import trimesh
+
+    local = (np.asarray(tips) - pose[:3, 3]) @ pose[:3, :3]
+    signed = trimesh.proximity.signed_distance(mesh, local)  # positive inside
+    return np.maximum(0.0, signed + np.asarray(radii))
+
+
+# ---------------------------------------------------------------------------------------------
+# The planner.
+
+
+def plan(
+    hand,
+    mesh,
+    mass: float = 0.1,
+    method: str = "incircle",
+    use_vision: bool = True,
+    n_candidates: int = 5000,
+    seed: int = 0,
+    mu: float = 0.6,
+    gravity=(0.0, 0.0, -9.81),
+    max_grasps: int = 5,
+    max_evaluations: int = 60,
+    n_placements: int = 4,
+    noise_px: float = 0.2,
+    method_options: dict | None = None,
+    progress: bool = False,
+) -> PlanResult:
+    """Plan grasps of ``mesh`` with the grasping fingers of ``hand``.
+
+    Parameters
+    ----------
+    hand : Hand
+        A hand from :func:`graspopt.load_hand` or :meth:`Hand.from_urdf`; its first three grasping
+        fingers make the contacts. Vision needs sensing fingers ``"eye"`` and ``"laser"``.
+    mesh : trimesh.Trimesh or str
+        The object, in its own frame (metres), or a name/path for :func:`graspopt.load_object`.
+    mass : float
+        Object mass, kg, at the mesh's centre of mass (``mesh.center_mass``).
+    method : {"incircle", "socp"}
+        The force method (see :func:`graspopt.solve`).
+    use_vision : bool
+        Measure the contact normals with the simulated cross-laser sensor; otherwise use the
+        normal of the face each contact lies on.
+    n_candidates : int
+        Contact triples generated and pruned in one batch (over all placements).
+    seed : int
+        Seed of every random choice (surface samples, triples, sensor noise).
+    mu : float
+        Friction coefficient at every contact.
+    gravity : (3,) float
+        Gravity in the hand frame, m/s^2.
+    max_grasps, max_evaluations : int
+        Stop after this many grasps are found or this many candidates are fully evaluated.
+    n_placements : int
+        Object orientations tried (centre of mass at the workspace centre).
+    noise_px : float
+        Stripe-centre noise of the sensor, pixels.
+    method_options : dict, optional
+        Passed to :func:`graspopt.solve`.
+    progress : bool
+        Show a progress bar (tqdm) over the candidate evaluations.
+
+    Returns
+    -------
+    PlanResult
+        A sequence of :class:`Grasp`, best first; empty with ``.reason`` when none is feasible.
+    """
+    import time
+
+    from . import metrics as quality
+    from .incircle import incircle_grasp, incircle_grasp_batch
+    from .objects import load_object
+    from .problem import GraspProblem
+    from .solvers import solve
+
+    if method not in PLAN_METHODS:
+        raise GraspError(f"unknown planning method {method!r}; valid: {PLAN_METHODS}")
+    if not (math.isfinite(mass) and mass > 0):
+        raise GraspError(f"mass must be finite and > 0, got {mass}")
+    if not (math.isfinite(mu) and mu > 0):
+        raise GraspError(f"mu must be finite and > 0, got {mu}")
+    if n_candidates < 1 or max_grasps < 1:
+        raise GraspError("n_candidates and max_grasps must be >= 1")
+    gravity = np.asarray(gravity, dtype=float)
+    if gravity.shape != (3,) or not np.isfinite(gravity).all():
+        raise GraspError(f"gravity must be a finite (3,) vector, got {gravity!r}")
+    if isinstance(mesh, str):
+        mesh = load_object(mesh)
+    if len(hand.grasping_fingers) < 3:
+        raise GraspError(f"hand {hand.name!r} has {len(hand.grasping_fingers)} grasping fingers; need 3")
+    if use_vision and not {"eye", "laser"} <= set(hand.sensors):
+        raise GraspError(
+            f"use_vision needs sensing fingers 'eye' and 'laser'; hand {hand.name!r} has "
+            f"{sorted(hand.sensors)}: pass use_vision=False"
+        )
+    if use_vision:
+        from .vision import aim_sensors, measure_with_hand
+
+    rng = np.random.default_rng(seed)
+    timings: dict[str, float] = {}
+    t0 = time.perf_counter()
+    ws = _workspace(hand)
+    timings["workspace"] = time.perf_counter() - t0
+    rejections: Counter = Counter()
+
+    size_reason = _size_check(mesh, ws, hand)
+    if size_reason:
+        return PlanResult([], size_reason, rejections, {"timings": timings})
+
+    # Candidates over all placements, pruned in one batch.
+    t0 = time.perf_counter()
+    poses = _placements(mesh, ws, n_placements)
+    per_pose = max(1, n_candidates // len(poses))
+    batches, last_reason = [], None
+    for k, pose in enumerate(poses):
+        P, A, why = _candidate_triples(mesh, pose, ws, hand, per_pose, max(600, per_pose // 2), rng)
+        if P is None:
+            last_reason = why
+            rejections[f"placement: {why}"] += 1
+            continue
+        batches.append((k, P, A))
+    if not batches:
+        return PlanResult([], last_reason, rejections, {"timings": timings})
+    pose_of = np.concatenate([np.full(len(P), k) for k, P, _ in batches])
+    P = np.concatenate([b[1] for b in batches])
+    A = np.concatenate([b[2] for b in batches])
+    batch = incircle_grasp_batch(P, A, mu)
+    # Rank by the worst angular margin of the incircle forces; infeasible triples (kept for the
+    # SOCP, whose forces are not tied to the incircle) sort after every feasible one.
+    margin = angular_margin(batch.internal, A, mu).min(axis=1)
+    margin[~batch.feasible] -= 2 * math.pi
+    order = np.argsort(-margin, kind="stable")
+    if method == "incircle":
+        order = order[batch.feasible[order]]
+        rejections["incircle infeasible with the mesh normals"] += int(len(P) - order.size)
+    timings["candidates"] = time.perf_counter() - t0
+    stats = {"candidates": len(P), "placements": len(poses), "timings": timings}
+    if order.size == 0:
+        return PlanResult([], "no candidate triple admits an incircle grasp with the mesh normals",
+                          rejections, stats)
+
+    weight = mass * gravity
+    grasps: list[Grasp] = []
+    evaluated = 0
+    checkers: dict[int, _CollisionChecker] = {}
+    options = dict(method_options or {})
+    if method == "socp":
+        options.setdefault("objective", _SOCP_OBJECTIVE)
+    t0 = time.perf_counter()
+    candidates = order[:max_evaluations]
+    iterator = candidates
+    if progress:
+        from tqdm.auto import tqdm
+
+        iterator = tqdm(candidates, desc=f"planning ({method})", unit="candidate")
+    for b in iterator:
+        if len(grasps) >= max_grasps:
+            break
+        evaluated += 1
+        pose = poses[pose_of[b]]
+        points, true_normals = P[b], A[b]
+        q, ok, residual = hand.solve_ik(points, true_normals)
+        if not ok:
+            rejections["fingertip IK failed"] += 1
+            continue
+        measurements = None
+        used_points, used_normals = points, true_normals
+        if use_vision:
+            placed = mesh.copy().apply_transform(pose)
+            measurements, why = _measure(hand, q, placed, points, noise_px, rng,
+                                         aim_sensors, measure_with_hand)
+            if measurements is None:
+                rejections[f"vision: {why}"] += 1
+                continue
+            used_points = np.array([m.point for m in measurements])
+            used_normals = np.array([m.normal for m in measurements])
+            q_meas, ok, residual = hand.solve_ik(used_points, used_normals, q0=q)
+            if not ok:
+                rejections["fingertip IK failed at the measured contacts"] += 1
+                continue
+            q = _merge_sensing(hand, q_meas, q)
+        contacts = Contacts(used_points, used_normals, mu)
+        com = pose[:3, :3] @ np.asarray(mesh.center_mass, dtype=float) + pose[:3, 3]
+        wrench = np.concatenate([weight, np.cross(com, weight)])
+        problem = GraspProblem(contacts, wrench, hand=hand, q=q)
+        solution = solve(problem, method, **options)
+        if not solution.feasible:
+            rejections[f"{method}: {solution.reason or solution.status}"] += 1
+            continue
+        checker = checkers.get(pose_of[b])
+        if checker is None:
+            checker = checkers[pose_of[b]] = _CollisionChecker(hand, mesh, pose, ws.fingers)
+        hits = checker.colliding_links(q)
+        if hits:
+            rejections[f"collision: {hits[0]}"] += 1
+            continue
+        tips = hand.fingertip_positions(q)[:3]
+        radii = [hand.fingers[f].tip_radius for f in ws.fingers]
+        if _tip_penetration(mesh, pose, tips, radii).max() > _TIP_PENETRATION_TOL:
+            rejections["fingertip sinks into the object"] += 1
+            continue
+        reference = incircle_grasp(contacts)
+        interval = (
+            solution.interval
+            if getattr(solution, "interval", None) is not None
+            else hand.intensity_interval(q, contacts.points, reference.forces(wrench, 0.0),
+                                         reference.internal, contacts.normals, contacts.mu)
+        )
+        grasp_metrics = {
+            "friction_margin": float(contacts.friction_margin(solution.forces).min()),
+            "angular_margin": float(contacts.angular_margin(solution.forces).min()),
+            "torque_margin": quality.torque_margin(solution.torques, hand.torque_limits),
+            "intensity_interval": interval.as_dict(),
+            "weight_multiple": quality.weight_multiple(
+                contacts, mass, com, gravity=float(np.linalg.norm(gravity)), hand=hand, q=q
+            ),
+            "ferrari_canny": quality.ferrari_canny(contacts, origin=com),
+            "normal_error_deg": _angles_deg(used_normals, true_normals),
+        }
+        grasps.append(
+            Grasp(
+                object_pose=pose,
+                q=q,
+                contacts=contacts,
+                true_normals=true_normals,
+                forces=solution.forces,
+                torques=solution.torques,
+                intensity=solution.intensity,
+                metrics=grasp_metrics,
+                method=method,
+                solution=solution,
+                measurements=measurements,
+            )
+        )
+    timings["evaluation"] = time.perf_counter() - t0
+    stats["evaluated"] = evaluated
+    grasps.sort(key=lambda g: g.score, reverse=True)
+    reason = None
+    if not grasps:
+        top = rejections.most_common(1)
+        reason = (
+            f"none of {evaluated} evaluated candidates passed; most were rejected for: {top[0][0]}"
+            if top
+            else "no candidate was evaluated"
+        )
+    return PlanResult(grasps, reason, rejections, stats)
+
+
+def _angles_deg(a, b) -> list[float]:
+    cos = np.clip(np.einsum("ij,ij->i", a, b), -1.0, 1.0)
+    return np.degrees(np.arccos(cos)).tolist()
+
+
+def _size_check(mesh, ws: _Workspace, hand) -> str | None:
+    """Why the object cannot be grasped by this hand at all, judged by its size, or None."""
+    extents = np.sort(np.asarray(mesh.bounding_box_oriented.primitive.extents, dtype=float))
+    rho = max(hand.fingers[f].tip_radius for f in ws.fingers)
+    if extents[0] > ws.span:
+        return (
+            f"object too large: its smallest width {extents[0] * 1e3:.0f} mm exceeds the "
+            f"{ws.span * 1e3:.0f} mm the fingertips of {hand.name!r} span"
+        )
+    if extents[-1] < 2 * rho + _TIP_CLEARANCE:
+        return (
+            f"object too small: {extents[-1] * 1e3:.1f} mm across, less than the "
+            f"{(2 * rho + _TIP_CLEARANCE) * 1e3:.0f} mm two fingertips need"
+        )
+    return None
+
+
+def _merge_sensing(hand, q_grasp, q_sensing):
+    """Grasping-finger joints from ``q_grasp``, sensing-finger joints from ``q_sensing``."""
+    q = np.array(q_grasp, dtype=float)
+    for name in hand.sensors:
+        idx = hand.finger_dofs(name)
+        q[idx] = q_sensing[idx]
+    return q
+
+
+def _measure(hand, q, placed_mesh, points, noise_px, rng, aim_sensors, measure_with_hand):
+    """Aim the sensing fingers at each contact and measure it; (measurements, None) or (None, why)."""
+    measurements = []
+    q_sense = np.array(q, dtype=float)
+    for i, target in enumerate(points):
+        q_sense, ok, why = aim_sensors(hand, target, mesh=placed_mesh, q0=q_sense)
+        if not ok:
+            return None, f"cannot aim at contact {i}: {why}"
+        m = measure_with_hand(hand, q_sense, placed_mesh, noise_px=noise_px, rng=rng)
+        if not m.valid:
+            return None, f"contact {i}: {m.reason}"
+        measurements.append(m)
+    # Sensing fingers end where the last measurement was taken.
+    for name in hand.sensors:
+        idx = hand.finger_dofs(name)
+        q[idx] = q_sense[idx]
+    return tuple(measurements), None
