@@ -200,7 +200,7 @@ def _workspace(hand, samples: int = 4000) -> _Workspace:
     tips = np.array([hand.fingertip_positions(q)[: len(fingers)] for q in qs])  # (m, 3, 3)
     clouds = tuple(np.ascontiguousarray(tips[:, i]) for i in range(len(fingers)))
     trees = tuple(cKDTree(c) for c in clouds)
-    spacing = float(np.median([t.query(c, k=2)[0][:, 1].mean() for t, c in zip(trees, clouds)]))
+    spacing = float(np.median([t.query(c, k=2)[0][:, 1].mean() for t, c in zip(trees, clouds, strict=True)]))
     centre = np.mean([c.mean(axis=0) for c in clouds], axis=0)
     allpts = np.concatenate(clouds)
     span = float(np.linalg.norm(allpts.max(axis=0) - allpts.min(axis=0)))
@@ -495,7 +495,7 @@ def plan(
         evaluated += 1
         pose = poses[pose_of[b]]
         points, true_normals = P[b], A[b]
-        q, ok, residual = hand.solve_ik(points, true_normals)
+        q, ok, _ = hand.solve_ik(points, true_normals)
         if not ok:
             rejections["fingertip IK failed"] += 1
             continue
@@ -510,7 +510,7 @@ def plan(
                 continue
             used_points = np.array([m.point for m in measurements])
             used_normals = np.array([m.normal for m in measurements])
-            q_meas, ok, residual = hand.solve_ik(used_points, used_normals, q0=q)
+            q_meas, ok, _ = hand.solve_ik(used_points, used_normals, q0=q)
             if not ok:
                 rejections["fingertip IK failed at the measured contacts"] += 1
                 continue
