@@ -1,0 +1,605 @@
+r"""Grasp quality metrics: friction and torque margins, Ferrari–Canny epsilon, largest disturbance.
+
+Conventions (see ``DESIGN.md``): SI units; a contact normal ``a_i`` points INTO the object; ``f_i``
+is the force BY finger ``i`` ON the object; the external wrench ``w = (F, M)`` is balanced by the
+fingers, ``G f + w = 0``; joint torques are ``tau = g(q) + J^T f`` with ``J`` the stacked
+``(3n, nv)`` world-aligned linear Jacobians of the contact points and ``f`` stacked ``(3n,)``.
+
+Metrics
+-------
+* :func:`friction_margins` — the worst force margin :math:`\mu f_n - \|f_t\|` (N) and the worst
+  angle margin :math:`\operatorname{atan}\mu - \angle(f, a)` (rad) over the contacts.
+* :func:`torque_margin` — :math:`1 - \max_k |\tau_k| / \tau_{k,\max}`: 1 at zero torque, 0 on a
+  limit, negative beyond.
+* :func:`ferrari_canny` — the L1 epsilon metric of Ferrari and Canny (1992): the radius of the
+  largest ball about the origin of wrench space inside the convex hull of the contacts' primitive
+  wrenches. 0 when the grasp is not force closure.
+* :func:`largest_disturbance` / :func:`weight_multiple` — the largest multiple of a given wrench
+  (the object's weight in a direction) that forces inside the exact friction cones can balance,
+  optionally under per-contact normal-force bounds and joint-torque limits: a second-order cone
+  programme solved with Clarabel.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from .contacts import Contacts, grasp_matrix
+from .errors import GraspError, SolverError
+
+__all__ = [
+    "AXIS_DIRECTIONS",
+    "STANDARD_GRAVITY",
+    "Disturbance",
+    "EpsilonQuality",
+    "epsilon_quality",
+    "ferrari_canny",
+    "friction_margins",
+    "largest_disturbance",
+    "primitive_wrenches",
+    "tangent_basis",
+    "torque_margin",
+    "weight_multiple",
+]
+
+#: Gravitational acceleration used for the object's weight, m/s^2 (Pinocchio's default model gravity).
+STANDARD_GRAVITY = 9.81
+
+#: The six axis directions ``+x, -x, +y, -y, +z, -z`` that :func:`weight_multiple` tries by default.
+AXIS_DIRECTIONS = np.array(
+    [[1.0, 0.0, 0.0], [-1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, -1.0, 0.0], [0.0, 0.0, 1.0], [0.0, 0.0, -1.0]]
+)
+
+# Primitive wrenches are O(1) (unit normal force, torques over the torque scale): an epsilon below this
+# is a ball of zero radius within round-off, i.e. the origin is on the hull's boundary.
+_EPSILON_TOL = 1e-9
+# Relative singular-value threshold for the affine rank of the primitive wrenches.
+_RANK_TOL = 1e-9
+
+
+def _contacts(contacts) -> Contacts:
+    if not isinstance(contacts, Contacts):
+        raise GraspError(f"contacts must be a graspopt.Contacts, got {type(contacts).__name__}")
+    return contacts
+
+
+def _point(value, name: str) -> np.ndarray:
+    try:
+        p = np.array(value, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise GraspError(f"{name} must be a (3,) vector of numbers: {exc}") from None
+    if p.shape != (3,) or not np.isfinite(p).all():
+        raise GraspError(f"{name} must be a finite (3,) vector, got {p.tolist()}")
+    return p
+
+
+def friction_margins(contacts: Contacts, forces) -> dict:
+    r"""The worst friction margins of contact forces over the contacts.
+
+    Uses :meth:`Contacts.friction_margin` (:math:`\mu_i f_{n,i} - \|f_{t,i}\|`, newtons) and
+    :meth:`Contacts.angular_margin` (:math:`\operatorname{atan}\mu_i - \angle(f_i, a_i)`, radians);
+    both are ``>= 0`` when every force is inside its cone.
+
+    Parameters
+    ----------
+    contacts : Contacts
+    forces : (n, 3) float
+        Forces by the fingers on the object, newtons.
+
+    Returns
+    -------
+    dict
+        ``force_margin`` (float, N) and ``worst_force_contact`` (int): the smallest force margin
+        and where; ``angular_margin`` (float, rad) and ``worst_angular_contact`` (int): likewise
+        for the angle margin.
+    """
+    contacts = _contacts(contacts)
+    force = contacts.friction_margin(forces)
+    angle = contacts.angular_margin(forces)
+    i, j = int(np.argmin(force)), int(np.argmin(angle))
+    return {
+        "force_margin": float(force[i]),
+        "worst_force_contact": i,
+        "angular_margin": float(angle[j]),
+        "worst_angular_contact": j,
+    }
+
+
+def torque_margin(torques, limits) -> float:
+    r"""Relative joint-torque margin :math:`1 - \max_k |\tau_k| / \tau_{k,\max}`.
+
+    1 when no joint carries torque, 0 when one sits on its limit, negative beyond. Joints with an
+    infinite limit are ignored; with no finite limit at all the margin is 1.
+
+    Parameters
+    ----------
+    torques : (nv,) float
+        Joint torques, N m.
+    limits : (nv,) float
+        Torque limits ``tau_max > 0`` (``inf`` allowed), N m.
+
+    Returns
+    -------
+    float
+    """
+    tau = _vector(torques, "torques")
+    lim = _limits(limits, tau.shape[0])
+    finite = np.isfinite(lim)
+    if not finite.any():
+        return 1.0
+    return float(1.0 - np.max(np.abs(tau[finite]) / lim[finite]))
+
+
+def _vector(value, name: str, size: int | None = None) -> np.ndarray:
+    try:
+        v = np.array(value, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise GraspError(f"{name} must be a 1-D array of numbers: {exc}") from None
+    if v.ndim != 1 or (size is not None and v.shape[0] != size):
+        want = "(nv,)" if size is None else f"({size},)"
+        raise GraspError(f"{name} must have shape {want}, got {v.shape}")
+    bad = ~np.isfinite(v)
+    if bad.any():
+        k = int(np.flatnonzero(bad)[0])
+        raise GraspError(f"{name}[{k}] is not finite: {v[k]}")
+    return v
+
+
+def _limits(value, size: int) -> np.ndarray:
+    try:
+        lim = np.array(value, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise GraspError(f"limits must be a 1-D array of numbers: {exc}") from None
+    if lim.shape != (size,):
+        raise GraspError(f"limits must have shape ({size},), got {lim.shape}")
+    bad = ~(lim > 0)  # catches NaN too
+    if bad.any():
+        k = int(np.flatnonzero(bad)[0])
+        raise GraspError(f"limits[{k}] must be > 0 (inf for none), got {lim[k]}")
+    return lim
+
+
+def tangent_basis(normals) -> tuple[np.ndarray, np.ndarray]:
+    """Unit tangents ``u, v`` with ``(u, v, a)`` a right-handed orthonormal frame at each contact.
+
+    Parameters
+    ----------
+    normals : (n, 3) float
+        Unit normals.
+
+    Returns
+    -------
+    u, v : (n, 3) float
+    """
+    a = np.asarray(normals, dtype=float)
+    # Cross with the world axis least aligned with the normal: never near-parallel.
+    helper = np.eye(3)[np.argmin(np.abs(a), axis=1)]
+    u = np.cross(a, helper)
+    u /= np.linalg.norm(u, axis=1, keepdims=True)
+    return u, np.cross(a, u)
+
+
+def _torque_scale(contacts: Contacts, torque_scale, origin: np.ndarray) -> float:
+    if torque_scale is None:
+        scale = float(np.max(np.linalg.norm(contacts.points - origin, axis=1)))
+        if scale <= 0:
+            raise GraspError("torque_scale: every contact is at the origin; pass torque_scale explicitly")
+        return scale
+    scale = float(torque_scale)
+    if not (math.isfinite(scale) and scale > 0):
+        raise GraspError(f"torque_scale must be finite and > 0, got {torque_scale!r}")
+    return scale
+
+
+def primitive_wrenches(contacts: Contacts, facets: int = 8, torque_scale=None, origin=None) -> np.ndarray:
+    r"""The primitive wrenches of the contacts' discretised friction cones.
+
+    Each cone is replaced by the ``facets`` edges
+
+    .. math:: d_{ij} = a_i + \mu_i (\cos t_j\, u_i + \sin t_j\, v_i), \qquad t_j = 2\pi j / m,
+
+    a pyramid inscribed in the cone, every edge with unit normal component :math:`a_i \cdot d_{ij} = 1`
+    (the L1 normalisation: the hull of all primitive wrenches is the set of wrenches the grasp
+    produces with a total normal force of at most 1). The wrench of an edge is
+
+    .. math:: w_{ij} = \bigl(d_{ij},\; (p_i - o) \times d_{ij} / \rho\bigr)
+
+    with ``o`` the moment reference and ``rho`` the torque scale, which makes moments commensurate
+    with forces.
+
+    Parameters
+    ----------
+    contacts : Contacts
+    facets : int
+        Edges per cone, ``>= 3``.
+    torque_scale : float, optional
+        ``rho`` in metres; default the largest distance from ``origin`` to a contact.
+    origin : (3,) float, optional
+        Moment reference, normally the object's centre of mass; the world origin by default.
+
+    Returns
+    -------
+    (n * facets, 6) float
+        Rows ordered contact by contact.
+    """
+    contacts = _contacts(contacts)
+    if not isinstance(facets, (int, np.integer)) or facets < 3:
+        raise GraspError(f"facets must be an integer >= 3, got {facets!r}")
+    o = np.zeros(3) if origin is None else _point(origin, "origin")
+    rho = _torque_scale(contacts, torque_scale, o)
+    u, v = tangent_basis(contacts.normals)
+    t = 2 * np.pi * np.arange(facets) / facets
+    edges = contacts.normals[:, None, :] + contacts.mu[:, None, None] * (
+        np.cos(t)[None, :, None] * u[:, None, :] + np.sin(t)[None, :, None] * v[:, None, :]
+    )  # (n, m, 3)
+    r = (contacts.points - o)[:, None, :]
+    moments = np.cross(np.broadcast_to(r, edges.shape), edges) / rho
+    return np.concatenate([edges, moments], axis=2).reshape(-1, 6)
+
+
+@dataclass(frozen=True)
+class EpsilonQuality:
+    """The Ferrari–Canny epsilon metric with what it was computed from.
+
+    Attributes
+    ----------
+    epsilon : float
+        Radius of the largest origin-centred ball inside the primitive wrenches' hull; 0 when the
+        grasp is not force closure.
+    force_closure : bool
+        Whether the origin is strictly inside the hull (``epsilon > 0``).
+    rank : int
+        Affine rank of the primitive wrenches (6 for a full-dimensional hull).
+    torque_scale : float
+        The torque scale used, metres.
+    reason : str or None
+        Why ``epsilon`` is 0; None when it is positive.
+    """
+
+    epsilon: float
+    force_closure: bool
+    rank: int
+    torque_scale: float
+    reason: str | None = None
+
+
+def epsilon_quality(contacts: Contacts, facets: int = 8, torque_scale=None, origin=None) -> EpsilonQuality:
+    r"""The L1 Ferrari–Canny epsilon metric with diagnostics.
+
+    .. math:: \epsilon = \min_{k} \; -b_k \quad \text{over the facets } \{w : n_k \cdot w + b_k = 0\}
+              \text{ of } \operatorname{conv}\{w_{ij}\}
+
+    the distance from the origin of wrench space to the nearest facet of the convex hull
+    (``scipy.spatial.ConvexHull``, 6-D) of :func:`primitive_wrenches`. It is the magnitude of the
+    weakest wrench, over all directions, that the grasp can resist with a total normal force of 1.
+
+    Parameters
+    ----------
+    contacts : Contacts
+    facets : int
+        Edges per discretised cone.
+    torque_scale : float, optional
+        Moments are divided by it (metres); default the largest distance from ``origin`` to a
+        contact, so that every primitive moment is at most ``(1 + mu) `` in size like the forces.
+    origin : (3,) float, optional
+        Moment reference, normally the object's centre of mass; the world origin by default.
+
+    Returns
+    -------
+    EpsilonQuality
+        ``epsilon = 0`` with a reason when the hull is not full-dimensional (fewer than 6
+        independent wrench directions, e.g. two contacts cannot resist a moment about the line
+        joining them) or when the origin is not strictly inside it.
+    """
+    from scipy.spatial import ConvexHull, QhullError
+
+    contacts = _contacts(contacts)
+    o = np.zeros(3) if origin is None else _point(origin, "origin")
+    rho = _torque_scale(contacts, torque_scale, o)
+    wrenches = primitive_wrenches(contacts, facets, rho, o)
+    centred = wrenches - wrenches.mean(axis=0)
+    sv = np.linalg.svd(centred, compute_uv=False)
+    rank = int(np.sum(sv > _RANK_TOL * max(sv[0], 1.0)))
+    if rank < 6:
+        return EpsilonQuality(
+            0.0, False, rank, rho, f"primitive wrenches span rank {rank} < 6: not force closure"
+        )
+    try:
+        hull = ConvexHull(wrenches)
+    except QhullError as exc:
+        first = str(exc).strip().splitlines()[0] if str(exc).strip() else "qhull failed"
+        return EpsilonQuality(0.0, False, rank, rho, f"degenerate wrench hull ({first})")
+    # equations: n . w + b <= 0 inside, |n| = 1; the origin's distance to facet k is -b_k.
+    distance = float(np.min(-hull.equations[:, -1]))
+    if distance <= _EPSILON_TOL:
+        return EpsilonQuality(0.0, False, rank, rho, "origin of wrench space is not strictly inside the hull")
+    return EpsilonQuality(distance, True, rank, rho)
+
+
+def ferrari_canny(contacts: Contacts, facets: int = 8, torque_scale=None, origin=None) -> float:
+    """The L1 Ferrari–Canny epsilon metric; see :func:`epsilon_quality` for the definition.
+
+    Returns
+    -------
+    float
+        ``>= 0``; 0 when the grasp is not force closure.
+    """
+    return epsilon_quality(contacts, facets, torque_scale, origin).epsilon
+
+
+@dataclass(frozen=True)
+class Disturbance:
+    """The largest multiple of a wrench that a grasp resists.
+
+    Attributes
+    ----------
+    scale : float
+        The largest ``s >= 0`` such that forces in the cones balance ``s w``; ``inf`` when nothing
+        bounds it (no force or torque limit and the grasp resists ``w``), 0 when infeasible.
+    feasible : bool
+        False when the limits cannot be met even with no load (gravity torques beyond the limits).
+    bounded : bool
+        False when ``scale`` is ``inf``.
+    forces : (n, 3) float or None
+        Contact forces at the optimum; None when unbounded or infeasible.
+    torques : (nv,) float or None
+        ``g + J^T f`` at the optimum when Jacobians were given; None otherwise.
+    reason : str or None
+        Why the result is infeasible or unbounded.
+    status : str
+        Clarabel's status.
+    """
+
+    scale: float
+    feasible: bool
+    bounded: bool
+    forces: np.ndarray | None = None
+    torques: np.ndarray | None = None
+    reason: str | None = None
+    status: str = ""
+
+
+class _DisturbanceProgramme:
+    r"""The SOCP :math:`\max s` s.t. :math:`G f + s w = 0`, cones, limits, in Clarabel's form.
+
+    Variables ``x = (f_1, ..., f_n, s)``. Clarabel solves :math:`\min q^T x` s.t.
+    :math:`A x + z = b`, ``z`` in the cones, listed in row order:
+
+    * zero cone (6 rows): :math:`G f + s w = 0`;
+    * non-negative: :math:`s \ge 0`, :math:`a_i \cdot f_i \le F_i`,
+      :math:`\pm J^T f \le \tau_{\max} \mp g` for the joints with a finite limit;
+    * one 3-D second-order cone per contact: :math:`(\mu_i a_i \cdot f_i, u_i \cdot f_i, v_i \cdot f_i)`.
+
+    Only the ``w`` column changes between solves, so several directions reuse the build.
+    """
+
+    def __init__(self, contacts, origin, max_normal, jacobians, gravity_torques, limits):
+        import clarabel
+        import scipy.sparse as sp
+
+        self._clarabel = clarabel
+        self.contacts = contacts
+        n = contacts.n
+        nx = 3 * n + 1
+        G = grasp_matrix(contacts.points, origin)
+        equilibrium = np.hstack([G, np.zeros((6, 1))])  # the w column is set per solve
+        nonneg = [-np.eye(1, nx, nx - 1)]
+        nonneg_rhs = [np.zeros(1)]
+        if max_normal is not None:
+            fmax = np.array(max_normal, dtype=float)
+            fmax = np.full(n, float(fmax)) if fmax.ndim == 0 else fmax
+            if fmax.shape != (n,):
+                raise GraspError(f"max_normal must be a scalar or have shape ({n},), got {fmax.shape}")
+            bad = ~(fmax > 0)
+            if bad.any():
+                i = int(np.flatnonzero(bad)[0])
+                raise GraspError(f"max_normal[{i}] must be > 0, got {fmax[i]}")
+            rows = np.zeros((n, nx))
+            for i in range(n):
+                rows[i, 3 * i : 3 * i + 3] = contacts.normals[i]
+            keep = np.isfinite(fmax)
+            nonneg.append(rows[keep])
+            nonneg_rhs.append(fmax[keep])
+        self.jacobians = None
+        self.gravity_torques = None
+        if jacobians is not None or limits is not None:
+            if jacobians is None or limits is None:
+                raise GraspError("jacobians and limits must be given together (gravity_torques optional)")
+            J = np.array(jacobians, dtype=float)
+            if J.ndim != 2 or J.shape[0] != 3 * n:
+                raise GraspError(
+                    f"jacobians must have shape ({3 * n}, nv) (stacked per contact), got {J.shape}"
+                )
+            if not np.isfinite(J).all():
+                raise GraspError("jacobians contains a non-finite entry")
+            nv = J.shape[1]
+            g = np.zeros(nv) if gravity_torques is None else _vector(gravity_torques, "gravity_torques", nv)
+            lim = _limits(limits, nv)
+            finite = np.isfinite(lim)
+            JT = np.hstack([J.T, np.zeros((nv, 1))])[finite]
+            nonneg += [JT, -JT]
+            nonneg_rhs += [lim[finite] - g[finite], lim[finite] + g[finite]]
+            self.jacobians, self.gravity_torques = J, g
+        elif gravity_torques is not None:
+            raise GraspError("gravity_torques needs jacobians and limits")
+        soc = np.zeros((3 * n, nx))
+        u, v = tangent_basis(contacts.normals)
+        for i in range(n):
+            soc[3 * i, 3 * i : 3 * i + 3] = -contacts.mu[i] * contacts.normals[i]
+            soc[3 * i + 1, 3 * i : 3 * i + 3] = -u[i]
+            soc[3 * i + 2, 3 * i : 3 * i + 3] = -v[i]
+        nonneg_A = np.vstack(nonneg)
+        self._A = np.vstack([equilibrium, nonneg_A, soc])
+        self._b = np.concatenate([np.zeros(6), *nonneg_rhs, np.zeros(3 * n)])
+        self._cones = [clarabel.ZeroConeT(6), clarabel.NonnegativeConeT(nonneg_A.shape[0])]
+        self._cones += [clarabel.SecondOrderConeT(3) for _ in range(n)]
+        self._P = sp.csc_matrix((nx, nx))
+        self._q = np.zeros(nx)
+        self._q[-1] = -1.0
+        self._sparse = sp
+        self._settings = clarabel.DefaultSettings()
+        self._settings.verbose = False
+
+    def solve(self, wrench: np.ndarray) -> Disturbance:
+        status_enum = self._clarabel.SolverStatus
+        A = self._A.copy()
+        A[:6, -1] = wrench
+        solver = self._clarabel.DefaultSolver(
+            self._P, self._q, self._sparse.csc_matrix(A), self._b, self._cones, self._settings
+        )
+        sol = solver.solve()
+        status = str(sol.status)
+        if sol.status in (status_enum.DualInfeasible, status_enum.AlmostDualInfeasible):
+            reason = "unbounded: no force or torque limit caps the load"
+            return Disturbance(math.inf, True, False, reason=reason, status=status)
+        if sol.status in (status_enum.PrimalInfeasible, status_enum.AlmostPrimalInfeasible):
+            return Disturbance(
+                0.0,
+                False,
+                True,
+                reason="the torque limits cannot be met even with no load (gravity torques too large)",
+                status=status,
+            )
+        if sol.status not in (status_enum.Solved, status_enum.AlmostSolved):
+            raise SolverError("largest-disturbance SOCP failed", backend="clarabel", status=status)
+        x = np.asarray(sol.x)
+        f = x[:-1].reshape(-1, 3)
+        tau = None if self.jacobians is None else self.gravity_torques + self.jacobians.T @ x[:-1]
+        return Disturbance(max(float(x[-1]), 0.0), True, True, f, tau, status=status)
+
+
+def largest_disturbance(
+    contacts: Contacts,
+    direction_wrench,
+    *,
+    origin=None,
+    max_normal=None,
+    jacobians=None,
+    gravity_torques=None,
+    limits=None,
+) -> Disturbance:
+    r"""The largest multiple of a wrench that the grasp resists with forces inside the cones.
+
+    .. math::
+        \max_{f, s} \; s \quad \text{s.t.} \quad G f + s\,w = 0, \quad
+        \|f_{t,i}\| \le \mu_i f_{n,i}, \quad f_{n,i} \le F_i, \quad
+        |g + J^T f| \le \tau_{\max}, \quad s \ge 0
+
+    a second-order cone programme solved with Clarabel. The contact forces carry both the
+    manipulating part that balances ``s w`` and whatever internal forces help; the limits are on
+    their sum. Without any force or torque limit a force-closure grasp resists every multiple: the
+    result is then ``scale = inf`` (``bounded=False``), not a solver error.
+
+    Parameters
+    ----------
+    contacts : Contacts
+    direction_wrench : (6,) float
+        The disturbance ``w = (F, M)`` on the object, moment about ``origin``.
+    origin : (3,) float, optional
+        Moment reference of ``w`` and of the grasp matrix; the world origin by default.
+    max_normal : float or (n,) float, optional
+        Upper bounds ``F_i`` on the normal forces, newtons (``inf`` for none).
+    jacobians : (3n, nv) float, optional
+        Stacked world-aligned linear Jacobians of the contact points, so that ``tau = g + J^T f``.
+    gravity_torques : (nv,) float, optional
+        The hand's generalized gravity ``g(q)``, N m; zero by default.
+    limits : (nv,) float, optional
+        Joint-torque limits, N m (``inf`` for none); required with ``jacobians``.
+
+    Returns
+    -------
+    Disturbance
+
+    Raises
+    ------
+    GraspError
+        On bad shapes or values (naming the field).
+    SolverError
+        When Clarabel fails numerically (not on infeasibility or unboundedness).
+    """
+    contacts = _contacts(contacts)
+    w = _vector(direction_wrench, "direction_wrench", 6)
+    if not np.any(w):
+        raise GraspError("direction_wrench is zero: it has no direction")
+    o = None if origin is None else _point(origin, "origin")
+    return _DisturbanceProgramme(contacts, o, max_normal, jacobians, gravity_torques, limits).solve(w)
+
+
+def weight_multiple(
+    contacts: Contacts,
+    mass: float,
+    centre_of_mass,
+    directions=None,
+    *,
+    max_normal=None,
+    jacobians=None,
+    gravity_torques=None,
+    limits=None,
+    gravity: float = STANDARD_GRAVITY,
+) -> dict:
+    r"""The largest multiple of the object's weight the grasp holds, for each gravity direction.
+
+    For each unit direction ``d`` the load is the weight :math:`m g_0 d` acting at the centre of
+    mass ``c``, i.e. the wrench :math:`(m g_0 d, 0)` about ``c``, and the multiple is
+    :func:`largest_disturbance` of it. A multiple ``>= 1`` means the grasp holds the object with
+    gravity along ``d``; ``inf`` means nothing limits it (no force or torque limit given, see
+    :func:`largest_disturbance`).
+
+    Parameters
+    ----------
+    contacts : Contacts
+    mass : float
+        Object mass, kg, ``> 0``.
+    centre_of_mass : (3,) float
+        In the contacts' frame.
+    directions : (k, 3) float, optional
+        Gravity directions (normalised here); default the six axis directions
+        ``+x, -x, +y, -y, +z, -z`` of the contacts' frame.
+    max_normal, jacobians, gravity_torques, limits
+        As in :func:`largest_disturbance`.
+    gravity : float
+        :math:`g_0`, m/s^2.
+
+    Returns
+    -------
+    dict
+        ``directions`` ``(k, 3)`` float (unit), ``multiples`` ``(k,)`` float, ``min`` float (the
+        weakest direction's multiple), ``worst_direction`` ``(3,)`` float, ``feasible`` bool
+        (False when the limits fail even with no load), ``reason`` str or None.
+    """
+    contacts = _contacts(contacts)
+    m = float(mass)
+    if not (math.isfinite(m) and m > 0):
+        raise GraspError(f"mass must be finite and > 0, got {mass!r}")
+    if not (math.isfinite(gravity) and gravity > 0):
+        raise GraspError(f"gravity must be finite and > 0, got {gravity!r}")
+    c = _point(centre_of_mass, "centre_of_mass")
+    if directions is None:
+        d = AXIS_DIRECTIONS.copy()
+    else:
+        d = np.array(directions, dtype=float)
+        d = d[None] if d.ndim == 1 else d
+        if d.ndim != 2 or d.shape[1] != 3 or d.shape[0] == 0:
+            raise GraspError(f"directions must have shape (k, 3), got {np.shape(directions)}")
+        norms = np.linalg.norm(d, axis=1)
+        bad = ~(np.isfinite(norms) & (norms > 0))
+        if bad.any():
+            k = int(np.flatnonzero(bad)[0])
+            raise GraspError(f"directions[{k}] must be finite and non-zero, got {d[k].tolist()}")
+        d = d / norms[:, None]
+    programme = _DisturbanceProgramme(contacts, c, max_normal, jacobians, gravity_torques, limits)
+    results = [programme.solve(np.concatenate([m * gravity * dk, np.zeros(3)])) for dk in d]
+    multiples = np.array([r.scale for r in results])
+    worst = int(np.argmin(multiples))
+    infeasible = [r for r in results if not r.feasible]
+    return {
+        "directions": d,
+        "multiples": multiples,
+        "min": float(multiples[worst]),
+        "worst_direction": d[worst],
+        "feasible": not infeasible,
+        "reason": infeasible[0].reason if infeasible else None,
+    }
