@@ -405,6 +405,9 @@ class _DisturbanceProgramme:
             nonneg_rhs.append(fmax[keep])
         self.jacobians = None
         self.gravity_torques = None
+        self._infeasible_reason = (
+            "the torque limits cannot be met even with no load (gravity torques too large)"
+        )
         if jacobians is not None or limits is not None:
             if jacobians is None or limits is None:
                 raise GraspError("jacobians and limits must be given together (gravity_torques optional)")
@@ -423,6 +426,14 @@ class _DisturbanceProgramme:
             nonneg += [JT, -JT]
             nonneg_rhs += [lim[finite] - g[finite], lim[finite] + g[finite]]
             self.jacobians, self.gravity_torques = J, g
+            # joints the contact forces cannot load must hold their own gravity torque
+            stuck = np.flatnonzero(finite & ~np.any(J, axis=0) & (np.abs(g) > lim))
+            if len(stuck):
+                k = int(stuck[0])
+                self._infeasible_reason = (
+                    f"gravity torque {g[k]:.4g} N m at joint {k} exceeds its limit {lim[k]:.4g} N m "
+                    "whatever the contact forces"
+                )
         elif gravity_torques is not None:
             raise GraspError("gravity_torques needs jacobians and limits")
         soc = np.zeros((3 * n, nx))
@@ -456,19 +467,28 @@ class _DisturbanceProgramme:
             reason = "unbounded: no force or torque limit caps the load"
             return Disturbance(math.inf, True, False, reason=reason, status=status)
         if sol.status in (status_enum.PrimalInfeasible, status_enum.AlmostPrimalInfeasible):
-            return Disturbance(
-                0.0,
-                False,
-                True,
-                reason="the torque limits cannot be met even with no load (gravity torques too large)",
-                status=status,
-            )
+            return Disturbance(0.0, False, True, reason=self._infeasible_reason, status=status)
         if sol.status not in (status_enum.Solved, status_enum.AlmostSolved):
             raise SolverError("largest-disturbance SOCP failed", backend="clarabel", status=status)
         x = np.asarray(sol.x)
         f = x[:-1].reshape(-1, 3)
         tau = None if self.jacobians is None else self.gravity_torques + self.jacobians.T @ x[:-1]
         return Disturbance(max(float(x[-1]), 0.0), True, True, f, tau, status=status)
+
+
+def _hand_terms(contacts: Contacts, hand, q, jacobians, gravity_torques, limits):
+    """Jacobians, gravity torques and limits from a Hand at ``q``, or the explicit ones unchanged."""
+    if hand is None:
+        if q is not None:
+            raise GraspError("q was given without a hand")
+        return jacobians, gravity_torques, limits
+    if q is None:
+        raise GraspError("hand needs its configuration q")
+    if jacobians is not None or gravity_torques is not None or limits is not None:
+        raise GraspError("give either hand and q or jacobians/gravity_torques/limits, not both")
+    J = np.vstack(hand.contact_jacobians(q, contacts.points))
+    g = np.asarray(hand.joint_torques(q, contacts.points, np.zeros((contacts.n, 3))), dtype=float)
+    return J, g, np.asarray(hand.torque_limits, dtype=float)
 
 
 def largest_disturbance(
@@ -480,6 +500,8 @@ def largest_disturbance(
     jacobians=None,
     gravity_torques=None,
     limits=None,
+    hand=None,
+    q=None,
 ) -> Disturbance:
     r"""The largest multiple of a wrench that the grasp resists with forces inside the cones.
 
@@ -508,6 +530,12 @@ def largest_disturbance(
         The hand's generalized gravity ``g(q)``, N m; zero by default.
     limits : (nv,) float, optional
         Joint-torque limits, N m (``inf`` for none); required with ``jacobians``.
+    hand : graspopt.Hand, optional
+        Instead of the three above: ``J`` from ``hand.contact_jacobians(q, points)``, ``g`` from
+        ``hand.joint_torques(q, points, 0)`` and ``hand.torque_limits``, each contact point taken
+        as fixed on its finger's fingertip link.
+    q : (nq,) float, optional
+        The hand's configuration; required with ``hand``.
 
     Returns
     -------
@@ -525,7 +553,8 @@ def largest_disturbance(
     if not np.any(w):
         raise GraspError("direction_wrench is zero: it has no direction")
     o = None if origin is None else _point(origin, "origin")
-    return _DisturbanceProgramme(contacts, o, max_normal, jacobians, gravity_torques, limits).solve(w)
+    J, g, lim = _hand_terms(contacts, hand, q, jacobians, gravity_torques, limits)
+    return _DisturbanceProgramme(contacts, o, max_normal, J, g, lim).solve(w)
 
 
 def weight_multiple(
@@ -538,6 +567,8 @@ def weight_multiple(
     jacobians=None,
     gravity_torques=None,
     limits=None,
+    hand=None,
+    q=None,
     gravity: float = STANDARD_GRAVITY,
 ) -> dict:
     r"""The largest multiple of the object's weight the grasp holds, for each gravity direction.
@@ -558,7 +589,7 @@ def weight_multiple(
     directions : (k, 3) float, optional
         Gravity directions (normalised here); default the six axis directions
         ``+x, -x, +y, -y, +z, -z`` of the contacts' frame.
-    max_normal, jacobians, gravity_torques, limits
+    max_normal, jacobians, gravity_torques, limits, hand, q
         As in :func:`largest_disturbance`.
     gravity : float
         :math:`g_0`, m/s^2.
@@ -590,7 +621,8 @@ def weight_multiple(
             k = int(np.flatnonzero(bad)[0])
             raise GraspError(f"directions[{k}] must be finite and non-zero, got {d[k].tolist()}")
         d = d / norms[:, None]
-    programme = _DisturbanceProgramme(contacts, c, max_normal, jacobians, gravity_torques, limits)
+    J, g, lim = _hand_terms(contacts, hand, q, jacobians, gravity_torques, limits)
+    programme = _DisturbanceProgramme(contacts, c, max_normal, J, g, lim)
     results = [programme.solve(np.concatenate([m * gravity * dk, np.zeros(3)])) for dk in d]
     multiples = np.array([r.scale for r in results])
     worst = int(np.argmin(multiples))

@@ -304,6 +304,52 @@ def test_gravity_torques_beyond_limits_are_infeasible():
     assert not r.feasible and r.scale == 0.0 and "torque limits" in r.reason
 
 
+def test_joint_without_contact_load_names_its_gravity_torque():
+    c = equator_grasp()
+    J, g, limits = random_hand(np.random.default_rng(4))
+    J = np.hstack([J, np.zeros((9, 1))])  # a tenth joint (a sensor finger) the contacts do not load
+    g, limits = np.r_[g, 0.5], np.r_[limits, 0.2]
+    r = M.largest_disturbance(c, [0, 0, -1, 0, 0, 0], jacobians=J, gravity_torques=g, limits=limits)
+    assert not r.feasible and "joint 9" in r.reason
+    limits[9] = 0.6
+    assert M.largest_disturbance(
+        c, [0, 0, -1, 0, 0, 0], jacobians=J, gravity_torques=g, limits=limits
+    ).feasible
+
+
+def test_paper_hand_torque_limits_bind():
+    hand_module = pytest.importorskip("graspopt.hand")
+    hand = hand_module.load_hand("paper")
+    q = hand.neutral()
+    tips = hand.fingertip_positions(q)[:3]
+    centre = tips.mean(axis=0)
+    a = (centre - tips) / np.linalg.norm(centre - tips, axis=1, keepdims=True)
+    rho = np.array([hand.fingers[name].tip_radius for name in hand.grasping_fingers])
+    c = Contacts(tips + rho[:, None] * a, a, 0.5)  # each fingertip's surface touching a ball at centre
+    weight = np.array([0.0, 0.0, -0.05 * M.STANDARD_GRAVITY, 0.0, 0.0, 0.0])
+    r = M.largest_disturbance(c, weight, origin=centre, hand=hand, q=q)
+    assert r.feasible and r.bounded and r.scale > 1
+    # the torques are the hand's own tau = g + sum J_i^T f_i, and the optimum sits on a torque limit
+    np.testing.assert_allclose(r.torques, hand.joint_torques(q, c.points, r.forces), atol=1e-9)
+    assert M.torque_margin(r.torques, hand.torque_limits) == pytest.approx(0.0, abs=1e-6)
+    check_solution(
+        c,
+        r,
+        weight,
+        centre,
+        None,
+        np.vstack(hand.contact_jacobians(q, c.points)),
+        hand.gravity_torques(q),
+        hand.torque_limits,
+    )
+    res = M.weight_multiple(c, 0.05, centre, hand=hand, q=q)
+    assert res["multiples"][5] == pytest.approx(r.scale, rel=1e-6)
+    with pytest.raises(GraspError, match="not both"):
+        M.weight_multiple(c, 0.05, centre, hand=hand, q=q, limits=hand.torque_limits)
+    with pytest.raises(GraspError, match="configuration q"):
+        M.weight_multiple(c, 0.05, centre, hand=hand)
+
+
 def test_weight_multiple_on_equator_grasp():
     mu, fmax, mass = 0.6, 4.0, 0.2
     c = equator_grasp(mu=mu, centre=(0.0, 0.0, 0.1))

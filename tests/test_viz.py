@@ -160,3 +160,16 @@ def test_bad_input_raises_grasp_error(tmp_path):
     with pytest.raises(GraspError, match="width"):
         viz.save_grasp_png(tmp_path / "x.png", width=0, contacts=c)
     assert not (tmp_path / "x.png").exists()
+
+
+def test_paper_hand_picture(tmp_path):
+    hand_module = pytest.importorskip("graspopt.hand")
+    hand = hand_module.load_hand("paper")
+    q = hand.neutral()
+    tip_frames = [hand.fingers[name].tip_frame for name in hand.grasping_fingers]
+    segments, tips = viz.hand_skeleton(hand.model, q, tip_frames)
+    np.testing.assert_allclose(tips, hand.fingertip_positions(q)[: len(tips)], atol=1e-12)
+    assert len(segments) == hand.model.njoints - 1 + len(tips)
+    img = read_png(viz.save_grasp_png(tmp_path / "paper.png", width=500, height=400, hand=hand, q=q))
+    assert img.shape[:2] == (400, 500)
+    assert count_colour(img, matplotlib.colors.to_rgb("tab:purple")) > 200
