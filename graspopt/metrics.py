@@ -283,7 +283,7 @@ def epsilon_quality(contacts: Contacts, facets: int = 8, torque_scale=None, orig
         Edges per discretised cone.
     torque_scale : float, optional
         Moments are divided by it (metres); default the largest distance from ``origin`` to a
-        contact, so that every primitive moment is at most ``(1 + mu) `` in size like the forces.
+        contact, so that no scaled primitive moment exceeds its force, ``sqrt(1 + mu^2)``.
     origin : (3,) float, optional
         Moment reference, normally the object's centre of mass; the world origin by default.
 
