@@ -1,0 +1,832 @@
+r"""Multifingered hands as Pinocchio models: fingertips, contact Jacobians, joint torques, IK.
+
+Conventions (see ``DESIGN.md``)
+-------------------------------
+* The hand base frame is the world frame. The palm normal is ``+z``, the fingers rise along
+  ``+z`` and the object is held above the palm. Gravity is Pinocchio's default, ``-9.81`` m/s^2
+  along ``-z`` of the hand frame (a hand held palm up); change ``hand.model.gravity`` for another
+  hand orientation.
+* A finger ends in a spherical fingertip of radius ``rho`` whose centre is the finger's tip
+  frame. Touching the object at ``r_i`` with inward normal ``a_i``, the tip centre is at
+  ``r_i - rho * a_i``.
+* ``f_i`` is the force BY finger ``i`` ON the object. The torques that hold the hand still while
+  it pushes are
+
+  .. math:: \tau = g(q) + \sum_i J_i(q, p_i)^T f_i,
+
+  with :math:`J_i` the ``(3, nv)`` world-aligned linear Jacobian of the point ``p_i`` fixed on
+  finger ``i``'s fingertip link and :math:`g(q)` Pinocchio's generalized gravity.
+
+Hands
+-----
+``load_hand(name)`` for ``name`` in :data:`HAND_NAMES`:
+
+* ``"paper"``: the five-fingered hand of the paper (``models/urdf/paper_hand.urdf``, written by
+  ``models/generate_paper_hand.py``): grasping fingers ``finger1..3`` and the sensors ``"eye"``
+  (frame ``camera``) and ``"laser"`` (frame ``laser``). 13 joints.
+* ``"allegro"``: the right Allegro hand from ``example-robot-data``, rotated so its palm faces
+  ``+z`` (fingers pointing along ``-x``). Grasping fingers ``thumb``, ``index``, ``middle``; the
+  ring finger stays in the model (16 joints) but does not grasp. Tip radius 12 mm.
+* ``"trifinger"``: three ``finger_edu`` copies of ``example-robot-data`` at 0, 120 and 240
+  degrees about ``z``, as on the TriFinger platform but turned upside down so the fingers rise
+  from the base (the upper joints at ``z = 0``) and the object is above them; names of copy ``k``
+  carry the prefix ``f{k}_``. Tip radius 9.5 mm (the hemisphere of the ``lower_link`` mesh).
+
+The ``effort`` of those two URDFs (15 N m for Allegro, 1000 N m for ``finger_edu``) are
+placeholders, not motor limits; ``load_hand`` replaces them by the makers' figures:
+:data:`ALLEGRO_TORQUE_LIMIT` and :data:`TRIFINGER_TORQUE_LIMIT`.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+import sys
+import sysconfig
+import xml.etree.ElementTree as ET
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from functools import cache
+from pathlib import Path
+
+import numpy as np
+
+from .errors import GraspError
+from .intensity import Interval, friction_interval, torque_interval
+
+__all__ = [
+    "ALLEGRO_TORQUE_LIMIT",
+    "HAND_NAMES",
+    "TRIFINGER_TORQUE_LIMIT",
+    "FingerSpec",
+    "Hand",
+    "load_hand",
+]
+
+#: Hands :func:`load_hand` knows.
+HAND_NAMES = ("paper", "allegro", "trifinger")
+
+#: Allegro hand V4 maximum joint torque (Wonik Robotics data sheet), N m.
+ALLEGRO_TORQUE_LIMIT = 0.7
+#: TriFinger motor torque limit (Wuthrich et al. 2020; ``trifinger_simulation``), N m.
+TRIFINGER_TORQUE_LIMIT = 0.36
+
+# Number of deterministic configurations sampled per hand to seed IK restarts.
+_IK_SEEDS = 256
+# IK attempts per finger (the first from q0 or the nearest seed, then the next seeds).
+_IK_ATTEMPTS = 6
+
+
+@dataclass(frozen=True)
+class FingerSpec:
+    """A finger: its joints, its fingertip frame and the fingertip radius.
+
+    Attributes
+    ----------
+    name : str
+        Finger name, e.g. ``"finger1"``.
+    joints : tuple of str
+        The joints that move the fingertip, base to tip.
+    tip_frame : str
+        Frame at the fingertip-sphere centre (or the sensor's frame for a sensor finger).
+    tip_radius : float
+        Fingertip radius ``rho`` in metres (0 for a point finger or a sensor).
+    """
+
+    name: str
+    joints: tuple[str, ...]
+    tip_frame: str
+    tip_radius: float = 0.0
+
+
+def _pin():
+    import pinocchio as pin
+
+    return pin
+
+
+def _as_se3(placement):
+    """A ``pin.SE3`` from an SE3 or a ``(4, 4)`` homogeneous matrix."""
+    pin = _pin()
+    if isinstance(placement, pin.SE3):
+        return placement
+    T = np.asarray(placement, dtype=float)
+    if T.shape != (4, 4) or not np.isfinite(T).all():
+        raise GraspError(f"a base placement must be a pin.SE3 or a finite (4, 4) matrix, got shape {T.shape}")
+    return pin.SE3(T[:3, :3], T[:3, 3])
+
+
+def _combined_urdf(path: Path, placements: Sequence) -> str:
+    """URDF text with copies of ``path``'s robot welded to a new root link ``hand_base``.
+
+    Copy ``k`` is placed at ``placements[k]``; with several copies, its links and joints are
+    renamed with the prefix ``f{k}_``.
+    """
+    pin = _pin()
+    try:
+        root = ET.parse(path).getroot()
+    except (OSError, ET.ParseError) as exc:
+        raise GraspError(f"failed to load URDF {path}: {exc}") from None
+    links = [el for el in root if el.tag == "link"]
+    joints = [el for el in root if el.tag == "joint"]
+    children = {j.find("child").get("link") for j in joints}
+    roots = [lk.get("name") for lk in links if lk.get("name") not in children]
+    if len(roots) != 1:
+        raise GraspError(f"failed to load URDF {path}: expected one root link, found {roots}")
+    out = ET.Element("robot", name=root.get("name", "hand"))
+    out.extend(copy.deepcopy(el) for el in root if el.tag == "material")
+    ET.SubElement(out, "link", name="hand_base")
+    for k, placement in enumerate(placements):
+        prefix = f"f{k}_" if len(placements) > 1 else ""
+        for el in links:
+            new = copy.deepcopy(el)
+            new.set("name", prefix + el.get("name"))
+            out.append(new)
+        for el in joints:
+            new = copy.deepcopy(el)
+            new.set("name", prefix + el.get("name"))
+            for tag in ("parent", "child"):
+                new.find(tag).set("link", prefix + el.find(tag).get("link"))
+            mimic = new.find("mimic")
+            if mimic is not None:
+                mimic.set("joint", prefix + mimic.get("joint"))
+            out.append(new)
+        M = _as_se3(placement)
+        mount = ET.SubElement(out, "joint", name=f"{prefix}mount", type="fixed")
+        ET.SubElement(mount, "parent", link="hand_base")
+        ET.SubElement(mount, "child", link=prefix + roots[0])
+        rpy = pin.rpy.matrixToRpy(M.rotation)
+        ET.SubElement(mount, "origin", xyz=" ".join(map(repr, M.translation.tolist())),
+                      rpy=" ".join(map(repr, rpy.tolist())))
+    return ET.tostring(out, encoding="unicode")
+
+
+def _valid(names) -> str:
+    return ", ".join(sorted(names))
+
+
+class Hand:
+    """A multifingered hand: a Pinocchio model, its grasping fingers and sensor fingers.
+
+    Build one with :meth:`from_urdf` or :func:`load_hand`. Every query takes a configuration
+    ``q`` and caches the kinematics of the last one, so a sequence of queries at the same ``q``
+    (fingertips, contact Jacobians, torques) runs forward kinematics once.
+
+    Attributes
+    ----------
+    name : str
+    model : pinocchio.Model
+    data : pinocchio.Data
+        A workspace for callers (e.g. geometry placements); the hand keeps its own private ones.
+    collision_model, visual_model : pinocchio.GeometryModel or None
+    urdf_path : pathlib.Path
+    grasping_fingers : tuple of str
+        Grasping finger names, in contact order.
+    fingers : dict of str to FingerSpec
+        The grasping fingers.
+    sensors : dict of str to FingerSpec
+        The non-grasping fingers (for the paper hand ``"eye"`` and ``"laser"``).
+    nq, nv : int
+    joint_names : tuple of str
+        One name per velocity dof, in ``v`` order.
+    torque_limits : (nv,) float
+        Joint torque limits in N m (``inf`` where the URDF gives none). Writable.
+    lower, upper : (nq,) float
+        Joint position limits.
+    """
+
+    def __init__(self, model, collision_model, visual_model, urdf_path, fingers, sensors=(), name=None,
+                 torque_limits=None):
+        pin = _pin()
+        self.model = model
+        self.data = model.createData()
+        # Private workspaces: the kinematics cache must not see what callers do with self.data.
+        self._data = model.createData()
+        self._gravity_data = model.createData()
+        self.collision_model = collision_model
+        self.visual_model = visual_model
+        self.urdf_path = Path(urdf_path)
+        self.name = name if name is not None else model.name
+        self.nq, self.nv = model.nq, model.nv
+        joint_ids = range(1, model.njoints)
+        bad = [model.names[j] for j in joint_ids if model.joints[j].nq != model.joints[j].nv]
+        if bad or self.nq != self.nv:
+            raise GraspError(f"only 1-dof joints with nq == nv are supported; these are not: {bad}")
+        names = [""] * self.nv
+        for j in joint_ids:
+            names[model.joints[j].idx_v] = model.names[j]
+        self.joint_names = tuple(names)
+        self.lower = np.array(model.lowerPositionLimit, dtype=float)
+        self.upper = np.array(model.upperPositionLimit, dtype=float)
+        if torque_limits is None:
+            limits = np.array(model.effortLimit, dtype=float)
+            limits[~(limits > 0)] = math.inf
+        else:
+            limits = self._torque_limit_vector(torque_limits)
+        self.torque_limits = limits
+
+        fingers, sensors = tuple(fingers), tuple(sensors)
+        if not fingers:
+            raise GraspError("a hand needs at least one grasping finger")
+        seen = [f.name for f in fingers + sensors]
+        if len(set(seen)) != len(seen):
+            raise GraspError(f"finger names must be unique, got {seen}")
+        self.fingers = {f.name: f for f in fingers}
+        self.sensors = {f.name: f for f in sensors}
+        self.grasping_fingers = tuple(self.fingers)
+        self._dofs = {f.name: self._check_spec(f) for f in fingers + sensors}
+        self._tip_ids = [model.getFrameId(f.tip_frame) for f in fingers]
+        self._tip_radii = np.array([f.tip_radius for f in fingers], dtype=float)
+        self._finger_dofs = [self._dofs[f.name] for f in fingers]
+        self._finger_dof_union = np.unique(np.concatenate(self._finger_dofs))
+        self._lwa = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+        n = len(fingers)
+        # Rows 3i..3i+2 keep the columns of the joints that move finger i's fingertip link.
+        mask = np.zeros((3 * n, self.nv))
+        for i, frame_id in enumerate(self._tip_ids):
+            support = [model.joints[j].idx_v for j in model.supports[model.frames[frame_id].parentJoint][1:]]
+            mask[3 * i : 3 * i + 3, support] = 1.0
+        self._support_mask = mask
+        # The point-Jacobian operator A(p) = [I, -[p_i]x] per finger, affine in p:
+        # A = _A0 + (p.ravel() @ _A1).reshape(3n, 6), with [p]x[a, b] = sum_c eps_acb p_c.
+        A0 = np.zeros((3 * n, 6))
+        A1 = np.zeros((3 * n, 3 * n * 6))
+        eps = np.zeros((3, 3, 3))
+        eps[0, 1, 2] = eps[1, 2, 0] = eps[2, 0, 1] = 1.0
+        eps[0, 2, 1] = eps[2, 1, 0] = eps[1, 0, 2] = -1.0
+        for i in range(n):
+            A0[3 * i : 3 * i + 3, :3] = np.eye(3)
+            for a_, c_, b_ in zip(*np.nonzero(eps), strict=True):
+                A1[3 * i + c_, (3 * i + a_) * 6 + 3 + b_] = -eps[a_, c_, b_]
+        self._A0, self._A1 = A0, A1
+        self._points_shape = (n, 3)
+        self._q_key = None  # q.tobytes() of the configuration self._data holds
+        # data.J, a view that computeJointJacobians refills: column k is joint k's spatial
+        # velocity in the world frame (linear part at the world origin).
+        self._J = self._data.J
+        self._tips = None  # (n, 3) tip centres there, computed on demand
+        self._jac_key = None  # points.tobytes() of the cached contact Jacobians
+        self._jac = None  # (3n, nv) contact Jacobians at (q, points)
+        self._seeds = None  # IK seed table, built on first use
+
+    # ---------------------------------------------------------------- construction
+    @classmethod
+    def from_urdf(cls, path, fingers: Sequence[FingerSpec], sensors: Sequence[FingerSpec] = (), name=None,
+                  package_dirs=None, base_placements=None, torque_limits=None) -> Hand:
+        """Load a hand from a URDF file with Pinocchio.
+
+        Parameters
+        ----------
+        path : str or Path
+            The URDF file.
+        fingers : sequence of FingerSpec
+            The grasping fingers, in contact order.
+        sensors : sequence of FingerSpec
+            Non-grasping fingers (cameras, emitters), addressable by name.
+        name : str, optional
+            Hand name; the URDF robot name by default.
+        package_dirs : str or sequence of str, optional
+            Where ``package://`` mesh paths resolve.
+        base_placements : sequence of pin.SE3 or (4, 4) float, optional
+            Weld copies of the URDF's robot to a new root ``hand_base`` (the hand frame) at these
+            placements. With more than one copy, copy ``k``'s links and joints get the prefix
+            ``f{k}_`` (TriFinger: three ``finger_edu`` copies). By default the URDF's root link is
+            the hand frame.
+        torque_limits : (nv,) float or mapping of joint name to float, optional
+            Replace the URDF ``effort`` limits (all joints, or those named).
+
+        Raises
+        ------
+        GraspError
+            If the URDF fails to load (the message names the path) or a finger names an unknown
+            joint or frame (the message lists the valid names).
+        """
+        pin = _pin()
+        path = Path(path)
+        dirs = [] if package_dirs is None else [str(package_dirs)] if isinstance(package_dirs, (str, Path)) \
+            else [str(d) for d in package_dirs]
+        try:
+            if base_placements is None:
+                model, collision, visual = pin.buildModelsFromUrdf(str(path), package_dirs=dirs)
+            else:
+                placements = list(base_placements)
+                if not placements:
+                    raise GraspError("base_placements must hold at least one placement")
+                xml = _combined_urdf(path, placements)
+                model = pin.buildModelFromXML(xml)
+                collision = pin.buildGeomFromUrdfString(model, xml, pin.GeometryType.COLLISION,
+                                                        package_dirs=dirs)
+                visual = pin.buildGeomFromUrdfString(model, xml, pin.GeometryType.VISUAL, package_dirs=dirs)
+        except GraspError:
+            raise
+        except Exception as exc:  # Pinocchio raises ValueError/RuntimeError/OSError variously
+            raise GraspError(f"failed to load URDF {path}: {exc}") from None
+        return cls(model, collision, visual, path, fingers, sensors, name, torque_limits)
+
+    def _torque_limit_vector(self, torque_limits) -> np.ndarray:
+        limits = np.array(self.model.effortLimit, dtype=float)
+        limits[~(limits > 0)] = math.inf
+        if isinstance(torque_limits, Mapping):
+            for joint, value in torque_limits.items():
+                if joint not in self.joint_names:
+                    raise GraspError(f"unknown joint {joint!r} in torque_limits; valid: "
+                                     f"{_valid(self.joint_names)}")
+                limits[self.joint_names.index(joint)] = float(value)
+        else:
+            limits = np.broadcast_to(np.asarray(torque_limits, dtype=float), (self.nv,)).copy()
+        if not (limits > 0).all():
+            k = int(np.flatnonzero(~(limits > 0))[0])
+            raise GraspError(f"torque limit of joint {self.joint_names[k]!r} must be > 0, got {limits[k]}")
+        return limits
+
+    def _frame_id(self, frame: str) -> int:
+        model = self.model
+        if not isinstance(frame, str) or not model.existFrame(frame):
+            raise GraspError(f"unknown frame {frame!r}; valid frames: {_valid(f.name for f in model.frames)}")
+        return model.getFrameId(frame)
+
+    def _check_spec(self, spec: FingerSpec) -> np.ndarray:
+        """The v-indices of ``spec``'s joints, after checking they move its tip frame."""
+        model = self.model
+        if not isinstance(spec, FingerSpec):
+            raise GraspError(f"fingers must be FingerSpec, got {type(spec).__name__}")
+        if not spec.tip_radius >= 0.0:
+            raise GraspError(f"finger {spec.name!r}: tip_radius must be >= 0, got {spec.tip_radius}")
+        frame_id = self._frame_id(spec.tip_frame)
+        support = set(model.supports[model.frames[frame_id].parentJoint])
+        dofs = []
+        for joint in spec.joints:
+            if joint not in self.joint_names:
+                raise GraspError(f"finger {spec.name!r}: unknown joint {joint!r}; valid joints: "
+                                 f"{_valid(self.joint_names)}")
+            jid = model.getJointId(joint)
+            if jid not in support:
+                raise GraspError(f"finger {spec.name!r}: joint {joint!r} does not move frame "
+                                 f"{spec.tip_frame!r}")
+            dofs.append(model.joints[jid].idx_v)
+        if not dofs:
+            raise GraspError(f"finger {spec.name!r} has no joints")
+        return np.array(dofs, dtype=int)
+
+    # ---------------------------------------------------------------- configuration
+    def neutral(self) -> np.ndarray:
+        """An open pose within the joint limits, ``(nq,) float``.
+
+        Zero angles clipped into the limits, unless the hand was given its own (see
+        :func:`load_hand`).
+        """
+        q = getattr(self, "_neutral", None)
+        if q is None:
+            q = np.clip(np.zeros(self.nq), self.lower, self.upper)
+        return q.copy()
+
+    def set_neutral(self, q) -> None:
+        """Set the pose :meth:`neutral` returns (checked against the limits)."""
+        q = self.check_q(q)
+        if ((q < self.lower) | (q > self.upper)).any():
+            k = int(np.flatnonzero((q < self.lower) | (q > self.upper))[0])
+            raise GraspError(f"neutral q[{k}] ({self.joint_names[k]}) = {q[k]} is outside "
+                             f"[{self.lower[k]}, {self.upper[k]}]")
+        self._neutral = q
+
+    def check_q(self, q) -> np.ndarray:
+        """Validate a configuration: a finite ``(nq,) float`` array (a copy)."""
+        return self._q_array(q).copy()
+
+    def _q_array(self, q) -> np.ndarray:
+        """``q`` as a finite ``(nq,)`` float array, not copied when it already is one."""
+        if type(q) is np.ndarray and q.dtype == np.float64 and q.shape == (self.nq,):
+            if q.tobytes() == self._q_key:
+                return q
+            if math.isfinite(np.dot(q, q)):
+                return q
+        try:
+            arr = np.array(q, dtype=float).reshape(-1) if np.ndim(q) <= 1 else None
+        except (TypeError, ValueError) as exc:
+            raise GraspError(f"q must be an ({self.nq},) array of numbers: {exc}") from None
+        if arr is None or arr.shape != (self.nq,):
+            raise GraspError(f"q must have shape ({self.nq},), got {np.shape(q)}")
+        if not np.isfinite(arr).all():
+            k = int(np.flatnonzero(~np.isfinite(arr))[0])
+            raise GraspError(f"q[{k}] ({self.joint_names[k]}) is not finite: {arr[k]}")
+        return arr
+
+    def finger_dofs(self, name: str) -> np.ndarray:
+        """The v-indices of a finger's (or sensor's) joints, ``(k,) int``."""
+        if name not in self._dofs:
+            raise GraspError(f"unknown finger {name!r}; valid: {_valid(self._dofs)}")
+        return self._dofs[name].copy()
+
+    # ---------------------------------------------------------------- kinematics
+    def _update(self, q) -> None:
+        """Forward kinematics and joint Jacobians at ``q`` unless the private workspace holds them."""
+        key = q.tobytes()
+        if key == self._q_key:
+            return
+        _pin().computeJointJacobians(self.model, self._data, q)
+        self._tips = None
+        self._jac_key = None
+        self._q_key = key
+
+    def _invalidate(self) -> None:
+        """Forget the cached kinematics (after the private workspace was used at another q)."""
+        self._q_key = self._jac_key = self._tips = None
+
+    def _tip_centres(self) -> np.ndarray:
+        if self._tips is None:
+            pin = _pin()
+            pin.updateFramePlacements(self.model, self._data)
+            oMf = self._data.oMf
+            self._tips = np.array([oMf[f].translation for f in self._tip_ids])
+        return self._tips
+
+    def fingertip_positions(self, q) -> np.ndarray:
+        """Tip-sphere centres of the grasping fingers, ``(n_fingers, 3) float``, in finger order."""
+        self._update(self._q_array(q))
+        return self._tip_centres().copy()
+
+    def frame_pose(self, q, frame: str) -> np.ndarray:
+        """Placement of ``frame`` in the hand frame, ``(4, 4) float``."""
+        frame_id = self._frame_id(frame)
+        self._update(self._q_array(q))
+        return _pin().updateFramePlacement(self.model, self._data, frame_id).homogeneous
+
+    def frame_jacobian(self, q, frame: str) -> np.ndarray:
+        """Jacobian of ``frame``'s origin, ``(6, nv) float`` (linear; angular), world-aligned axes."""
+        frame_id = self._frame_id(frame)
+        self._update(self._q_array(q))
+        return _pin().getFrameJacobian(self.model, self._data, frame_id, self._lwa)
+
+    def _points(self, points, name: str = "points") -> np.ndarray:
+        """``points`` as a finite ``(n_fingers, 3)`` float array (not copied when it is one)."""
+        n = len(self._tip_ids)
+        if type(points) is np.ndarray and points.dtype == np.float64 and points.shape == (n, 3):
+            flat = points.ravel()
+            if math.isfinite(np.dot(flat, flat)):
+                return points
+        try:
+            p = np.array(points, dtype=float)
+        except (TypeError, ValueError) as exc:
+            raise GraspError(f"{name} must be an ({n}, 3) array of numbers: {exc}") from None
+        if p.shape != (n, 3):
+            raise GraspError(f"{name} must have shape ({n}, 3) (one row per grasping finger "
+                             f"{self.grasping_fingers}), got {p.shape}")
+        if not np.isfinite(p).all():
+            i = int(np.flatnonzero(~np.isfinite(p).all(axis=1))[0])
+            raise GraspError(f"{name}[{i}] is not finite: {p[i].tolist()}")
+        return p
+
+    def _contact_jacobian_stack(self, q, points) -> np.ndarray:
+        """Read-only ``(n, 3, nv)`` contact Jacobians at ``(q, points)``, cached."""
+        self._update(q)
+        p = points
+        # The bytes of a validated array match only an identical array: no need to re-check.
+        if not (type(p) is np.ndarray and p.dtype == np.float64 and p.shape == self._points_shape
+                and p.tobytes() == self._jac_key):
+            p = self._points(points)
+            A = self._A0 + np.dot(p.ravel(), self._A1).reshape(self._A0.shape)
+            jac = (np.dot(A, self._J) * self._support_mask).reshape(-1, 3, self.nv)
+            jac.setflags(write=False)
+            self._jac, self._jac_key = jac, p.tobytes()
+        return self._jac
+
+    def contact_jacobians(self, q, points) -> list[np.ndarray]:
+        r"""World-aligned linear Jacobians of points fixed on the fingertip links.
+
+        A point ``p_i`` fixed on finger ``i``'s fingertip link moves with
+
+        .. math:: J_i = \left(J_v - [p_i]_\times J_\omega\right) S_i,
+
+        where ``(J_v; J_w)`` is Pinocchio's world-frame joint Jacobian (linear part at the world
+        origin) and ``S_i`` keeps the columns of the joints that support that link.
+
+        Parameters
+        ----------
+        q : (nq,) float
+        points : (n_fingers, 3) float
+            One point per grasping finger, in the hand frame.
+
+        Returns
+        -------
+        list of (3, nv) float
+            One Jacobian per grasping finger, in finger order. Read-only views of a cache
+            (copy one to modify it).
+        """
+        return list(self._contact_jacobian_stack(self._q_array(q), points))
+
+    def gravity_torques(self, q) -> np.ndarray:
+        """Generalized gravity ``g(q)``, ``(nv,) float``: the torques that hold the hand still."""
+        q = self._q_array(q)
+        return _pin().computeGeneralizedGravity(self.model, self._gravity_data, q).copy()
+
+    def _force_torques(self, q, points, forces) -> np.ndarray:
+        """``sum_i J_i(q, p_i)^T f_i``, ``(nv,)``."""
+        J = self._contact_jacobian_stack(q, points)
+        return np.dot(self._points(forces, "forces").ravel(), J.reshape(-1, self.nv))
+
+    def joint_torques(self, q, points, forces) -> np.ndarray:
+        r"""Joint torques :math:`\tau = g(q) + \sum_i J_i(q, p_i)^T f_i`, ``(nv,) float``.
+
+        Parameters
+        ----------
+        q : (nq,) float
+        points : (n_fingers, 3) float
+            Contact points, one per grasping finger, fixed on its fingertip link.
+        forces : (n_fingers, 3) float
+            Forces applied BY the fingers ON the object (N).
+        """
+        q = self._q_array(q)
+        g = _pin().computeGeneralizedGravity(self.model, self._gravity_data, q)
+        return g + self._force_torques(q, points, forces)
+
+    # ---------------------------------------------------------------- inverse kinematics
+    def _seed_table(self):
+        """Deterministic in-limit configurations and their tip centres, for IK starts."""
+        if self._seeds is None:
+            pin = _pin()
+            rng = np.random.default_rng(0)
+            lo = np.where(np.isfinite(self.lower), self.lower, -math.pi)
+            hi = np.where(np.isfinite(self.upper), self.upper, math.pi)
+            qs = lo + (hi - lo) * rng.random((_IK_SEEDS, self.nq))
+            qs[0] = self.neutral()
+            data = self.model.createData()
+            tips = np.empty((_IK_SEEDS, len(self._tip_ids), 3))
+            for s, q in enumerate(qs):
+                pin.forwardKinematics(self.model, data, q)
+                for i, f in enumerate(self._tip_ids):
+                    tips[s, i] = pin.updateFramePlacement(self.model, data, f).translation
+            self._seeds = (qs, tips)
+        return self._seeds
+
+    def solve_ik(self, points, normals, q0=None, tol: float = 1e-6, max_iter: int = 60):
+        r"""Joint angles that put each fingertip's surface on its contact point.
+
+        The tip centre of finger ``i`` goes to :math:`t_i = r_i - \rho_i a_i`. The fingers are
+        independent chains, each solved by Levenberg-Marquardt with the damping
+        :math:`\lambda = \|e\|^2 + 10^{-9}` (Sugihara 2011),
+
+        .. math:: \Delta q = (J^T J + \lambda I)^{-1} J^T e, \qquad
+                  q \leftarrow \mathrm{clip}(q + \Delta q, q_{lo}, q_{hi}),
+
+        so every iterate respects the joint limits. A finger that stalls above ``tol`` restarts
+        from the in-limit configurations of a fixed seed table whose tips lie nearest its target.
+        Joints of no grasping finger keep their value in ``q0``.
+
+        Parameters
+        ----------
+        points : (n_fingers, 3) float
+            Contact points ``r_i``.
+        normals : (n_fingers, 3) float
+            Contact normals ``a_i`` (into the object; normalised here).
+        q0 : (nq,) float, optional
+            Starting configuration; :meth:`neutral` by default.
+        tol : float
+            Tip-centre distance (m) under which a finger counts as placed.
+        max_iter : int
+            Iterations per attempt.
+
+        Returns
+        -------
+        q : (nq,) float
+            The configuration, within the joint limits.
+        ok : bool
+            Whether every tip centre is within ``tol`` of its target.
+        residual : float
+            The largest tip-centre distance from its target (m).
+        """
+        pin = _pin()
+        r = self._points(points)
+        a = self._points(normals, "normals")
+        norms = np.linalg.norm(a, axis=1)
+        if (norms < 1e-12).any():
+            raise GraspError(f"normals[{int(np.argmin(norms))}] has zero length")
+        targets = r - self._tip_radii[:, None] * (a / norms[:, None])
+        q_start = self.neutral() if q0 is None else np.clip(self.check_q(q0), self.lower, self.upper)
+        n = len(self._tip_ids)
+        model, data = self.model, self._data
+        seed_q, seed_tips = self._seed_table()
+        # Restart order per finger: seeds whose tip is nearest the target first.
+        order = np.argsort(np.linalg.norm(seed_tips - targets[None], axis=2), axis=0)
+        # Attempt 0 starts from q0 when given, else from the nearest seed.
+        offset = 0 if q0 is None else 1
+        q = q_start.copy()
+        if q0 is None:
+            for i, dofs in enumerate(self._finger_dofs):
+                q[dofs] = seed_q[order[0, i], dofs]
+        best_q = q.copy()
+        best_err = np.full(n, math.inf)
+        prev_err = np.full(n, math.inf)
+        attempt = np.zeros(n, dtype=int)
+        it = np.zeros(n, dtype=int)
+        active = np.ones(n, dtype=bool)
+        lo, hi = self.lower, self.upper
+        while active.any():
+            pin.computeJointJacobians(model, data, q)
+            for i in np.flatnonzero(active):
+                fid, dofs = self._tip_ids[i], self._finger_dofs[i]
+                err = targets[i] - pin.updateFramePlacement(model, data, fid).translation
+                e = float(np.linalg.norm(err))
+                if e < best_err[i]:
+                    best_err[i] = e
+                    best_q[dofs] = q[dofs]
+                it[i] += 1
+                stalled = it[i] > 3 and e > prev_err[i] - 1e-3 * tol
+                if e <= tol or stalled or it[i] > max_iter:
+                    if e <= tol or attempt[i] + 1 >= _IK_ATTEMPTS:
+                        active[i] = False
+                        continue
+                    attempt[i] += 1
+                    q[dofs] = seed_q[order[attempt[i] - offset, i], dofs]
+                    prev_err[i], it[i] = math.inf, 0
+                    continue
+                prev_err[i] = e
+                J = pin.getFrameJacobian(model, data, fid, self._lwa)[:3, dofs]
+                H = J.T @ J + (e * e + 1e-9) * np.eye(len(dofs))
+                q[dofs] = np.clip(q[dofs] + np.linalg.solve(H, J.T @ err), lo[dofs], hi[dofs])
+        self._invalidate()
+        residual = float(best_err.max())
+        return best_q, bool(residual <= tol), residual
+
+    # ---------------------------------------------------------------- grasp intensity
+    def intensity_interval(self, q, points, manipulating, internal, normals, mu) -> Interval:
+        r"""The grasp intensities ``g`` that the friction cones and the joint torques allow.
+
+        With :math:`f_i(g) = f_{mi} + g\,d_i`,
+
+        .. math:: \tau(g) = \underbrace{g(q) + \sum_i J_i^T f_{mi}}_{\tau_0}
+                  + g \underbrace{\sum_i J_i^T d_i}_{\tau_1},
+
+        and every :math:`|\tau_k(g)| \le \tau_{k,\max}` bounds ``g`` linearly; the result is
+        intersected with :func:`graspopt.friction_interval`. The torque limits checked are those
+        of the grasping fingers' joints plus any joint the contact forces load (sensor fingers
+        hold their own weight and are not part of the grasp).
+
+        Parameters
+        ----------
+        q : (nq,) float
+        points : (n_fingers, 3) float
+            Contact points, fixed on the fingertip links.
+        manipulating : (n_fingers, 3) float
+            Manipulating forces ``f_mi`` (N), by the fingers on the object.
+        internal : (n_fingers, 3) float
+            Unit-intensity internal forces ``d_i``.
+        normals : (n_fingers, 3) float
+            Contact normals, into the object.
+        mu : float or (n_fingers,) float
+
+        Returns
+        -------
+        Interval
+            Bounds labelled ``"friction cone at contact i"`` or ``"torque limit of joint 'name'"``;
+            empty (``.reason`` says why) when no ``g`` works.
+        """
+        q = self.check_q(q)
+        p = self._points(points)
+        fm = self._points(manipulating, "manipulating")
+        d = self._points(internal, "internal")
+        a = self._points(normals, "normals")
+        friction = friction_interval(fm, d, a, mu)
+        loaded = np.flatnonzero(np.any(self._contact_jacobian_stack(q, p) != 0.0, axis=(0, 1)))
+        dofs = np.union1d(self._finger_dof_union, loaded)
+        tau0 = self.gravity_torques(q) + self._force_torques(q, p, fm)
+        tau1 = self._force_torques(q, p, d)
+        torque = torque_interval(tau0[dofs], tau1[dofs], self.torque_limits[dofs],
+                                 [self.joint_names[k] for k in dofs])
+        return friction.intersect(torque)
+
+    def grasp_intensity(self, q, points, manipulating, internal, normals, mu, policy: str = "max",
+                        safety: float = 0.9):
+        """Choose the grasp intensity (paper, section 3.3).
+
+        Parameters
+        ----------
+        q, points, manipulating, internal, normals, mu
+            As in :meth:`intensity_interval`.
+        policy : {"max", "mid", "min"}
+            See :meth:`graspopt.Interval.choose`; ``"max"`` is the paper's rule, the largest ``g``
+            the torque limits allow, times ``safety``.
+        safety : float
+            Factor in ``(0, 1]`` for ``"max"``.
+
+        Returns
+        -------
+        g : float or None
+            The chosen intensity; None when the interval is empty (an infeasible grasp).
+        interval : Interval
+        """
+        interval = self.intensity_interval(q, points, manipulating, internal, normals, mu)
+        if interval.empty:
+            return None, interval
+        return interval.choose(policy, safety), interval
+
+    def __repr__(self) -> str:
+        return (f"Hand({self.name!r}, nq={self.nq}, fingers={self.grasping_fingers}, "
+                f"sensors={tuple(self.sensors)})")
+
+
+# -------------------------------------------------------------------- the hands
+def _model_dir() -> Path:
+    """``models/urdf``: in the source tree, or inside the installed package."""
+    here = Path(__file__).resolve().parent
+    for candidate in (here / "models" / "urdf", here.parent / "models" / "urdf"):
+        if (candidate / "paper_hand.urdf").is_file():
+            return candidate
+    raise GraspError(f"paper_hand.urdf not found under {here / 'models' / 'urdf'} or "
+                     f"{here.parent / 'models' / 'urdf'}; run python models/generate_paper_hand.py")
+
+
+def _robot_data_share() -> Path:
+    """``<site-packages>/cmeel.prefix/share``, where example-robot-data installs its robots."""
+    roots = [sysconfig.get_paths().get("purelib"), sysconfig.get_paths().get("platlib"), *sys.path]
+    for root in roots:
+        if root and (Path(root) / "cmeel.prefix" / "share" / "example-robot-data" / "robots").is_dir():
+            return Path(root) / "cmeel.prefix" / "share"
+    raise GraspError("example-robot-data not found (pip install example-robot-data)")
+
+
+def _paper_hand() -> Hand:
+    fingers = [FingerSpec(f"finger{i}", (f"finger{i}_twist", f"finger{i}_bend1", f"finger{i}_bend2"),
+                          f"finger{i}_tip", 0.009) for i in (1, 2, 3)]
+    sensors = [FingerSpec("eye", ("eye_ring", "eye_bend"), "camera"),
+               FingerSpec("laser", ("laser_ring", "laser_bend"), "laser")]
+    hand = Hand.from_urdf(_model_dir() / "paper_hand.urdf", fingers, sensors, name="paper")
+    q = np.zeros(hand.nq)
+    for i in (1, 2, 3):
+        q[hand.finger_dofs(f"finger{i}")] = (0.0, 0.1, 0.3)
+    hand.set_neutral(q)
+    return hand
+
+
+def _allegro_hand() -> Hand:
+    pin = _pin()
+    share = _robot_data_share()
+    path = share / "example-robot-data/robots/allegro_hand_description/urdf/allegro_right_hand.urdf"
+    chains = {"thumb": 12, "index": 0, "middle": 4, "ring": 8}
+
+    def spec(finger):
+        first = chains[finger]
+        return FingerSpec(finger, tuple(f"joint_{k}.0" for k in range(first, first + 4)),
+                          f"link_{first + 3}.0_tip", 0.012)
+
+    # Palm normal (+x in the URDF, the side the fingers curl to) onto +z.
+    mount = pin.SE3(pin.utils.rotate("y", -math.pi / 2), np.zeros(3))
+    hand = Hand.from_urdf(path, [spec("thumb"), spec("index"), spec("middle")], [spec("ring")],
+                          name="allegro", package_dirs=[share], base_placements=[mount],
+                          torque_limits=ALLEGRO_TORQUE_LIMIT)
+    q = np.zeros(hand.nq)
+    for finger in ("index", "middle", "ring"):
+        q[hand.finger_dofs(finger)] = (0.0, 0.4, 0.4, 0.4)
+    q[hand.finger_dofs("thumb")] = (1.0, 0.4, 0.4, 0.4)
+    hand.set_neutral(np.clip(q, hand.lower, hand.upper))
+    return hand
+
+
+def _trifinger_hand() -> Hand:
+    pin = _pin()
+    share = _robot_data_share()
+    path = share / "example-robot-data/robots/finger_edu_description/robots/finger_edu.urdf"
+    # finger_edu hangs its upper joint 0.283 m above its base link; flip it upside down so the
+    # upper joints sit at the hand origin and the fingers rise along +z.
+    flip = pin.SE3(pin.utils.rotate("x", math.pi), np.array([0.0, 0.0, 0.283]))
+    placements = [flip * pin.SE3(pin.utils.rotate("z", math.radians(a)), np.array([0.0, 0.0, 0.0]))
+                  for a in (0.0, 120.0, 240.0)]
+    joints = ("finger_base_to_upper_joint", "finger_upper_to_middle_joint", "finger_middle_to_lower_joint")
+    fingers = [FingerSpec(f"finger{k}", tuple(f"f{k}_{j}" for j in joints), f"f{k}_finger_tip_link", 0.0095)
+               for k in range(3)]
+    hand = Hand.from_urdf(path, fingers, name="trifinger", package_dirs=[share], base_placements=placements,
+                          torque_limits=TRIFINGER_TORQUE_LIMIT)
+    # TriFinger's usual initial pose.
+    hand.set_neutral(np.tile([0.0, 0.9, -1.7], 3))
+    return hand
+
+
+_BUILDERS = {"paper": _paper_hand, "allegro": _allegro_hand, "trifinger": _trifinger_hand}
+
+
+@cache
+def _cached(name: str) -> Hand:
+    return _BUILDERS[name]()
+
+
+def load_hand(name: str) -> Hand:
+    """One of the hands in :data:`HAND_NAMES`, as a new :class:`Hand`.
+
+    The URDF is parsed once per process; each call returns a hand with its own copy of the model
+    and its own workspace, so changing one (``model.gravity``, ``torque_limits``) leaves the
+    others alone.
+
+    Raises
+    ------
+    GraspError
+        For an unknown name (the message lists :data:`HAND_NAMES`).
+    """
+    if name not in _BUILDERS:
+        raise GraspError(f"unknown hand {name!r}; valid: {HAND_NAMES}")
+    proto = _cached(name)
+    collision, visual = proto.collision_model, proto.visual_model
+    hand = Hand(proto.model.copy(), None if collision is None else collision.copy(),
+                None if visual is None else visual.copy(), proto.urdf_path, [*proto.fingers.values()],
+                [*proto.sensors.values()], proto.name, proto.torque_limits.copy())
+    hand.set_neutral(proto.neutral())
+    hand._seeds = proto._seed_table()
+    return hand

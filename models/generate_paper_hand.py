@@ -1,0 +1,278 @@
+"""Write ``models/urdf/paper_hand.urdf``, the five-fingered hand of the paper (section 2, Fig. 1).
+
+Run ``python models/generate_paper_hand.py`` to regenerate the URDF after editing the table
+below; ``tests/test_hand.py`` checks that the committed file equals this script's output.
+
+Frames and conventions
+----------------------
+* The hand base frame (link ``palm``) is the world frame. The palm is a disc whose top face is
+  the plane ``z = 0``; the palm normal is ``+z``; the fingers rise along ``+z`` and the object is
+  held above the palm. Gravity acts along ``-z`` in this frame (Pinocchio's default).
+* Grasping finger ``i`` (``i = 1, 2, 3``) stands at azimuth ``FINGER_AZIMUTHS_DEG[i-1]`` on the
+  circle of radius ``FINGER_BASE_RADIUS``. Its joints are
+
+  - ``finger{i}_twist``: a revolute (twisting) joint about the palm normal ``z`` at its base;
+  - ``finger{i}_bend1`` and ``finger{i}_bend2``: two parallel bending joints whose axes are
+    horizontal and tangential; a positive angle bends the finger inward, towards the palm axis.
+
+  At zero angles the finger is straight and vertical. The distal link ends in a hemispherical
+  fingertip of radius ``TIP_RADIUS`` (rho); the tactile-sensor frame ``finger{i}_tip`` is the
+  centre of that hemisphere, so a fingertip touching the object at ``r_i`` with inward normal
+  ``a_i`` has its ``finger{i}_tip`` frame at ``r_i - rho * a_i``.
+* The eyed finger (``eye_ring``, ``eye_bend``) and the laser finger (``laser_ring``,
+  ``laser_bend``) each ride on their own ring gear around the palm: ``*_ring`` is a revolute
+  joint about the palm axis through the palm centre, ``*_bend`` a bending joint (positive tilts
+  the finger inward). At their distal ends sit the ``camera`` frame (optical axis ``+z``, OpenCV
+  axes: ``x`` right, ``y`` down) and the ``laser`` frame (beam along ``+z``; the cross's two
+  light planes are its ``x-z`` and ``y-z`` planes). At zero angles both look horizontally inward
+  at the palm axis, at the height where a grasped object sits.
+* Every joint is a micro DC servomotor with a reduction gearhead: the ``effort`` limits are of
+  that order (0.3 to 1 N m). Masses include the motor each link carries; inertias are those of
+  the primitive shape (solid cylinder, box or sphere) with that mass.
+
+Geometry is primitive (cylinders, spheres, boxes): the URDF needs no mesh files.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+
+# --------------------------------------------------------------------------------------------
+# Dimensions table (SI units: m, kg, rad, N m, rad/s). Edit here to make a variant.
+# --------------------------------------------------------------------------------------------
+PALM_RADIUS = 0.055  # palm disc radius
+PALM_THICKNESS = 0.012  # palm disc thickness; its top face is z = 0
+PALM_MASS = 0.300  # aluminium disc with the finger-base motors
+
+FINGER_BASE_RADIUS = 0.045  # radius of the circle the three grasping fingers stand on
+FINGER_AZIMUTHS_DEG = (0.0, 120.0, 240.0)  # equally spaced at 120 degrees
+LINK_RADIUS = 0.009  # radius of the finger links (18 mm diameter)
+BASE_HEIGHT = 0.020  # twist joint (palm top) to first bending joint
+PROXIMAL_LENGTH = 0.050  # first to second bending joint
+DISTAL_LENGTH = 0.045  # second bending joint to the fingertip centre
+TIP_RADIUS = 0.009  # hemispherical fingertip radius rho
+BASE_MASS = 0.040  # twist link: housing with the bend1 motor
+PROXIMAL_MASS = 0.035  # proximal link with the bend2 motor
+DISTAL_MASS = 0.018  # distal link
+TIP_MASS = 0.006  # fingertip with its tactile sensor
+
+RING_RADIUS = 0.062  # radius at which the sensor fingers ride on their ring gears
+RING_HEIGHTS = {"eye": -0.004, "laser": -0.008}  # the two rings are stacked around the palm rim
+SENSOR_AZIMUTHS_DEG = {"eye": 60.0, "laser": 180.0}  # ring angle zero, between grasping fingers
+CARRIAGE_SIZE = (0.016, 0.016, 0.012)  # box riding on the ring (radial, tangential, vertical)
+CARRIAGE_MASS = 0.030  # carriage with the bending motor
+SENSOR_BEND_HEIGHT = 0.010  # carriage to the bending joint
+SENSOR_LINK_LENGTH = 0.085  # bending joint to the sensor
+SENSOR_LINK_RADIUS = 0.007
+SENSOR_LINK_MASS = 0.025
+SENSOR_HOUSING = (0.014, 0.016, 0.016)  # box at the distal end holding camera or laser diode
+SENSOR_HOUSING_MASS = 0.012
+
+# Joint limits: (lower, upper, effort, velocity).
+TWIST_LIMITS = (-math.pi / 2, math.pi / 2, 0.5, 3.0)
+BEND1_LIMITS = (-0.6, 1.7, 0.8, 3.0)
+BEND2_LIMITS = (-0.3, 2.0, 0.4, 4.0)
+RING_LIMITS = (-math.pi, math.pi, 0.3, 2.0)
+SENSOR_BEND_LIMITS = (-0.5, 1.3, 0.3, 3.0)
+
+URDF_PATH = Path(__file__).resolve().parent / "urdf" / "paper_hand.urdf"
+
+
+def _f(x: float) -> str:
+    """A number as URDF text: 9 significant digits, no negative zero."""
+    value = float(x)
+    return "0" if abs(value) < 1e-15 else f"{value:.9g}"
+
+
+def _vec(v) -> str:
+    return " ".join(_f(x) for x in v)
+
+
+def _rpy(R: np.ndarray) -> np.ndarray:
+    """Roll-pitch-yaw (URDF convention R = Rz(yaw) Ry(pitch) Rx(roll)) of a rotation matrix."""
+    pitch = math.atan2(-R[2, 0], math.hypot(R[0, 0], R[1, 0]))
+    if abs(math.cos(pitch)) < 1e-9:
+        return np.array([0.0, pitch, math.atan2(-R[0, 1], R[1, 1])])
+    return np.array([math.atan2(R[2, 1], R[2, 2]), pitch, math.atan2(R[1, 0], R[0, 0])])
+
+
+def _cylinder_inertia(m: float, r: float, h: float) -> tuple[float, float, float]:
+    """Principal moments of a solid cylinder along z about its centre."""
+    side = m * (3 * r * r + h * h) / 12.0
+    return side, side, 0.5 * m * r * r
+
+
+def _box_inertia(m: float, size) -> tuple[float, float, float]:
+    x, y, z = size
+    return m * (y * y + z * z) / 12.0, m * (x * x + z * z) / 12.0, m * (x * x + y * y) / 12.0
+
+
+def _sphere_inertia(m: float, r: float) -> tuple[float, float, float]:
+    i = 0.4 * m * r * r
+    return i, i, i
+
+
+def _inertial(mass: float, com, moments) -> str:
+    ixx, iyy, izz = moments
+    return (
+        f'    <inertial>\n      <origin xyz="{_vec(com)}" rpy="0 0 0"/>\n'
+        f'      <mass value="{_f(mass)}"/>\n'
+        f'      <inertia ixx="{_f(ixx)}" ixy="0" ixz="0" iyy="{_f(iyy)}" iyz="0" izz="{_f(izz)}"/>\n'
+        "    </inertial>\n"
+    )
+
+
+def _shape(kind: str, geometry: str, xyz, material: str, rpy=(0, 0, 0)) -> str:
+    block = f'    <{kind}>\n      <origin xyz="{_vec(xyz)}" rpy="{_vec(rpy)}"/>\n'
+    block += f"      <geometry>{geometry}</geometry>\n"
+    if kind == "visual":
+        block += f'      <material name="{material}"/>\n'
+    return block + f"    </{kind}>\n"
+
+
+def _shapes(geometry: str, xyz, material: str, rpy=(0, 0, 0)) -> str:
+    """The same primitive as visual and collision geometry."""
+    return _shape("visual", geometry, xyz, material, rpy) + _shape("collision", geometry, xyz, material, rpy)
+
+
+def _link(name: str, body: str = "") -> str:
+    return f'  <link name="{name}">\n{body}  </link>\n'
+
+
+def _joint(name, kind, parent, child, xyz, rpy=(0, 0, 0), axis=None, limits=None) -> str:
+    text = f'  <joint name="{name}" type="{kind}">\n'
+    text += f'    <parent link="{parent}"/>\n    <child link="{child}"/>\n'
+    text += f'    <origin xyz="{_vec(xyz)}" rpy="{_vec(rpy)}"/>\n'
+    if axis is not None:
+        text += f'    <axis xyz="{_vec(axis)}"/>\n'
+    if limits is not None:
+        lo, hi, effort, velocity = limits
+        text += (f'    <limit lower="{_f(lo)}" upper="{_f(hi)}" effort="{_f(effort)}" '
+                 f'velocity="{_f(velocity)}"/>\n')
+    return text + "  </joint>\n"
+
+
+def _cyl(r: float, h: float) -> str:
+    return f'<cylinder radius="{_f(r)}" length="{_f(h)}"/>'
+
+
+def _box(size) -> str:
+    return f'<box size="{_vec(size)}"/>'
+
+
+def _sphere(r: float) -> str:
+    return f'<sphere radius="{_f(r)}"/>'
+
+
+# Bending axes: -y in a finger frame whose x points radially outward, so a positive angle
+# turns the finger's +z towards -x, the palm axis.
+_INWARD = (0, -1, 0)
+
+
+def _grasping_finger(i: int, azimuth: float) -> str:
+    """Links and joints of grasping finger ``i`` standing at ``azimuth`` (rad)."""
+    p = f"finger{i}"
+    base_xyz = (FINGER_BASE_RADIUS * math.cos(azimuth), FINGER_BASE_RADIUS * math.sin(azimuth), 0.0)
+    r = LINK_RADIUS
+    text = _joint(f"{p}_twist", "revolute", "palm", f"{p}_base", base_xyz, (0, 0, azimuth), (0, 0, 1),
+                  TWIST_LIMITS)
+    text += _link(
+        f"{p}_base",
+        _inertial(BASE_MASS, (0, 0, BASE_HEIGHT / 2), _cylinder_inertia(BASE_MASS, r, BASE_HEIGHT))
+        + _shapes(_cyl(r, BASE_HEIGHT), (0, 0, BASE_HEIGHT / 2), "motor"),
+    )
+    text += _joint(f"{p}_bend1", "revolute", f"{p}_base", f"{p}_proximal", (0, 0, BASE_HEIGHT),
+                   axis=_INWARD, limits=BEND1_LIMITS)
+    text += _link(
+        f"{p}_proximal",
+        _inertial(PROXIMAL_MASS, (0, 0, PROXIMAL_LENGTH / 2),
+                  _cylinder_inertia(PROXIMAL_MASS, r, PROXIMAL_LENGTH))
+        + _shapes(_cyl(r, PROXIMAL_LENGTH), (0, 0, PROXIMAL_LENGTH / 2), "link"),
+    )
+    text += _joint(f"{p}_bend2", "revolute", f"{p}_proximal", f"{p}_distal", (0, 0, PROXIMAL_LENGTH),
+                   axis=_INWARD, limits=BEND2_LIMITS)
+    text += _link(
+        f"{p}_distal",
+        _inertial(DISTAL_MASS, (0, 0, DISTAL_LENGTH / 2), _cylinder_inertia(DISTAL_MASS, r, DISTAL_LENGTH))
+        + _shapes(_cyl(r, DISTAL_LENGTH), (0, 0, DISTAL_LENGTH / 2), "link"),
+    )
+    text += _joint(f"{p}_tip_joint", "fixed", f"{p}_distal", f"{p}_tip", (0, 0, DISTAL_LENGTH))
+    text += _link(
+        f"{p}_tip",
+        _inertial(TIP_MASS, (0, 0, 0), _sphere_inertia(TIP_MASS, TIP_RADIUS))
+        + _shapes(_sphere(TIP_RADIUS), (0, 0, 0), "tactile"),
+    )
+    return text
+
+
+# Sensor frame axes in the sensor link frame (x radially outward, z along the link):
+# z_sensor = -x (inward), y_sensor = -z (down: OpenCV image rows), x_sensor = +y.
+_SENSOR_ROTATION = np.array([[0.0, 0.0, -1.0], [1.0, 0.0, 0.0], [0.0, -1.0, 0.0]])
+
+
+def _sensor_finger(prefix: str, frame: str) -> str:
+    """Ring carriage, bending link and the ``frame`` sensor of the ``prefix`` finger."""
+    azimuth = math.radians(SENSOR_AZIMUTHS_DEG[prefix])
+    text = _joint(f"{prefix}_ring", "revolute", "palm", f"{prefix}_carriage", (0, 0, RING_HEIGHTS[prefix]),
+                  (0, 0, azimuth), (0, 0, 1), RING_LIMITS)
+    text += _link(
+        f"{prefix}_carriage",
+        _inertial(CARRIAGE_MASS, (RING_RADIUS, 0, 0), _box_inertia(CARRIAGE_MASS, CARRIAGE_SIZE))
+        + _shapes(_box(CARRIAGE_SIZE), (RING_RADIUS, 0, 0), "motor"),
+    )
+    text += _joint(f"{prefix}_bend", "revolute", f"{prefix}_carriage", f"{prefix}_link",
+                   (RING_RADIUS, 0, SENSOR_BEND_HEIGHT), axis=_INWARD, limits=SENSOR_BEND_LIMITS)
+    length, r = SENSOR_LINK_LENGTH, SENSOR_LINK_RADIUS
+    housing_xyz = (0, 0, length)
+    link_com_mass = SENSOR_LINK_MASS + SENSOR_HOUSING_MASS
+    com_z = (SENSOR_LINK_MASS * length / 2 + SENSOR_HOUSING_MASS * length) / link_com_mass
+    # Parallel-axis sum of the link cylinder and the housing box about the common centre of mass.
+    cyl = np.array(_cylinder_inertia(SENSOR_LINK_MASS, r, length))
+    box = np.array(_box_inertia(SENSOR_HOUSING_MASS, SENSOR_HOUSING))
+    d_cyl, d_box = length / 2 - com_z, length - com_z
+    shift = np.array([1.0, 1.0, 0.0])
+    moments = cyl + box + shift * (SENSOR_LINK_MASS * d_cyl**2 + SENSOR_HOUSING_MASS * d_box**2)
+    text += _link(
+        f"{prefix}_link",
+        _inertial(link_com_mass, (0, 0, com_z), moments)
+        + _shapes(_cyl(r, length), (0, 0, length / 2), "link")
+        + _shapes(_box(SENSOR_HOUSING), housing_xyz, "sensor"),
+    )
+    # The sensor looks out of the inner face of its housing.
+    sensor_xyz = (-SENSOR_HOUSING[0] / 2, 0, length)
+    text += _joint(f"{frame}_joint", "fixed", f"{prefix}_link", frame, sensor_xyz, _rpy(_SENSOR_ROTATION))
+    text += _link(frame)
+    return text
+
+
+def build_urdf() -> str:
+    """The URDF text of the paper's hand from the dimensions table."""
+    text = '<?xml version="1.0"?>\n'
+    text += "<!-- Generated by models/generate_paper_hand.py: edit the table there, not this file. -->\n"
+    text += '<robot name="paper_hand">\n'
+    for name, rgba in (("palm", "0.7 0.7 0.75 1"), ("motor", "0.2 0.2 0.2 1"), ("link", "0.8 0.8 0.8 1"),
+                       ("tactile", "0.9 0.4 0.2 1"), ("sensor", "0.1 0.3 0.8 1")):
+        text += f'  <material name="{name}">\n    <color rgba="{rgba}"/>\n  </material>\n'
+    palm_xyz = (0, 0, -PALM_THICKNESS / 2)
+    text += _link(
+        "palm",
+        _inertial(PALM_MASS, palm_xyz, _cylinder_inertia(PALM_MASS, PALM_RADIUS, PALM_THICKNESS))
+        + _shapes(_cyl(PALM_RADIUS, PALM_THICKNESS), palm_xyz, "palm"),
+    )
+    for i, azimuth in enumerate(FINGER_AZIMUTHS_DEG, start=1):
+        text += _grasping_finger(i, math.radians(azimuth))
+    text += _sensor_finger("eye", "camera")
+    text += _sensor_finger("laser", "laser")
+    return text + "</robot>\n"
+
+
+def main() -> None:
+    URDF_PATH.parent.mkdir(parents=True, exist_ok=True)
+    URDF_PATH.write_text(build_urdf())
+
+
+if __name__ == "__main__":
+    main()
