@@ -1,0 +1,281 @@
+r"""A force-distribution problem and the solution every force method returns.
+
+:class:`GraspProblem` holds what all methods need, computed once: the contacts, the external
+wrench ``w (6,)`` on the object, the grasp matrix ``G (6, 3n)`` with ``G f + w = 0``, the
+manipulating forces ``f_m = -G^+ w`` and, when the finger Jacobians are known, the stacked
+transpose ``J^T = [J_1^T ... J_n^T] (k, 3n)``, gravity ``g (k,)`` and joint-torque limits, so that
+
+.. math:: \tau = g + J^T f, \qquad |\tau_j| \le \tau_{j,\max}.
+
+:class:`ForceSolution` is the common result: forces, torques, intensity, feasibility, status,
+timing, and residual checks against the problem it came from.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from .contacts import Contacts, grasp_matrix
+from .errors import GraspError
+
+__all__ = ["ForceSolution", "GraspProblem", "tangent_bases"]
+
+
+def tangent_bases(normals) -> np.ndarray:
+    """``(n, 2, 3)`` unit tangents ``(t1, t2)`` with ``(t1, t2, a)`` right-handed orthonormal.
+
+    Branch-free construction of Duff et al., "Building an orthonormal basis, revisited" (2017).
+    """
+    a = np.asarray(normals, dtype=float)
+    x, y, z = a[:, 0], a[:, 1], a[:, 2]
+    s = np.where(z >= 0.0, 1.0, -1.0)
+    p = -1.0 / (s + z)
+    q = x * y * p
+    out = np.empty((a.shape[0], 2, 3))
+    out[:, 0, 0], out[:, 0, 1], out[:, 0, 2] = 1.0 + s * x * x * p, s * q, -s * x
+    out[:, 1, 0], out[:, 1, 1], out[:, 1, 2] = q, s + y * y * p, -y
+    return out
+
+
+def _vector(value, name: str, size: int, *, allow_inf: bool = False) -> np.ndarray:
+    try:
+        arr = np.array(value, dtype=float).ravel()
+    except (TypeError, ValueError) as exc:
+        raise GraspError(f"{name} must be a ({size},) array of numbers: {exc}") from None
+    if arr.shape != (size,):
+        raise GraspError(f"{name} must have shape ({size},), got {np.shape(value)}")
+    bad = np.isnan(arr) if allow_inf else ~np.isfinite(arr)
+    if bad.any():
+        j = int(np.flatnonzero(bad)[0])
+        raise GraspError(f"{name}[{j}] is not {'a number' if allow_inf else 'finite'}: {arr[j]}")
+    return arr
+
+
+class GraspProblem:
+    r"""Contact forces to find: contacts, a load, and optionally the fingers' joint torques.
+
+    Parameters
+    ----------
+    contacts : Contacts
+        ``n`` frictional point contacts (normals into the object).
+    wrench : (6,) float
+        External wrench ``(F, M)`` on the object besides the fingers (gravity, a load), moment
+        about ``origin``. The fingers must balance it: ``G f + w = 0``.
+    hand : Hand, optional
+        With ``q``: the Jacobians, gravity torques, limits and joint names come from it.
+    q : (nq,) float, optional
+        Hand configuration; required with ``hand``.
+    jacobians : sequence of (3, k) float, optional
+        Explicit world-aligned linear Jacobians of the contact points, one per contact, all with
+        the same ``k`` joints (zero columns for joints that do not move a contact). Not with
+        ``hand``.
+    torque_limits : (k,) float, optional
+        Positive joint-torque limits (``inf`` for an unlimited joint); with ``jacobians``.
+        Omitted: torques are reported but not limited.
+    gravity_torques : (k,) float, optional
+        Generalized gravity ``g(q)``; zeros when omitted.
+    joint_names : sequence of str, optional
+        Names for binding-constraint labels; ``"#j"`` when omitted.
+    origin : (3,) float, optional
+        Moment reference point of ``wrench``; the world origin when omitted.
+
+    Attributes
+    ----------
+    G : (6, 3n) float
+        Grasp matrix about ``origin``.
+    manipulating : (n, 3) float
+        ``f_m = -G^+ w``, the load-balancing forces without an internal component.
+    manipulating_normal : (n,) float
+        ``a_i . f_mi``.
+    tangents : (n, 2, 3) float
+        Tangent bases of the contacts (:func:`tangent_bases`).
+    jacobian_t : (k, 3n) float or None
+        Stacked ``J^T``, so that ``tau = gravity + jacobian_t @ f.ravel()``.
+    gravity : (k,) float or None
+    torque_limits : (k,) float or None
+        ``None`` when the torques are not limited (no Jacobians, or no limits given).
+    limited_joints : (m,) int
+        Indices of the joints with a finite limit; empty without limits.
+    limited : tuple of (m, 3n), (m,), (m,) float
+        ``J^T``, gravity and limits of those joints: ``|g + J^T f| <= tau_max`` row by row.
+
+    Raises
+    ------
+    GraspError
+        On a wrong shape, a non-finite wrench (NaN rejected here, before any solver runs),
+        ``hand`` without ``q``, both a hand and explicit Jacobians, or non-positive limits.
+    """
+
+    def __init__(
+        self,
+        contacts,
+        wrench,
+        hand=None,
+        q=None,
+        jacobians=None,
+        torque_limits=None,
+        gravity_torques=None,
+        joint_names=None,
+        origin=None,
+    ):
+        if not isinstance(contacts, Contacts):
+            raise GraspError(f"contacts must be a graspopt.Contacts, got {type(contacts).__name__}")
+        self.contacts = contacts
+        n = contacts.n
+        self.wrench = _vector(wrench, "wrench", 6)
+        self.origin = None if origin is None else _vector(origin, "origin", 3)
+        self.G = grasp_matrix(contacts.points, self.origin)
+        f_m, *_ = np.linalg.lstsq(self.G, -self.wrench, rcond=None)
+        self.manipulating = f_m.reshape(n, 3)
+        self.manipulating_normal = np.einsum("ij,ij->i", self.manipulating, contacts.normals)
+        self.tangents = tangent_bases(contacts.normals)
+
+        self.hand = hand
+        self.q = None
+        self.jacobian_t = None
+        self.gravity = None
+        self.torque_limits = None
+        self.joint_names = None
+        if hand is not None:
+            if jacobians is not None or torque_limits is not None or gravity_torques is not None:
+                raise GraspError("give either hand (with q) or explicit jacobians/torque_limits, not both")
+            if q is None:
+                raise GraspError("hand needs a configuration q")
+            self.q = hand.check_q(q)
+            jacs = hand.contact_jacobians(self.q, contacts.points)
+            self._set_jacobians(jacs, hand.gravity_torques(self.q), hand.torque_limits, hand.joint_names)
+        elif jacobians is not None:
+            self._set_jacobians(jacobians, gravity_torques, torque_limits, joint_names)
+        elif torque_limits is not None or gravity_torques is not None:
+            raise GraspError("torque_limits and gravity_torques need jacobians (or a hand)")
+        self.limited_joints = np.zeros(0, dtype=int)
+        if self.torque_limits is not None:
+            self.limited_joints = np.flatnonzero(np.isfinite(self.torque_limits))
+        # The limited joints' rows, which every method with torque limits constrains.
+        idx = self.limited_joints
+        if idx.size == 0:
+            self.limited = (np.zeros((0, 3 * n)), np.zeros(0), np.zeros(0))
+        else:
+            self.limited = (self.jacobian_t[idx], self.gravity[idx], self.torque_limits[idx])
+
+    def _set_jacobians(self, jacobians, gravity, limits, names):
+        n = self.contacts.n
+        if len(jacobians) != n:
+            raise GraspError(f"jacobians has {len(jacobians)} entries, expected {n} (one per contact)")
+        mats = []
+        for i, jac in enumerate(jacobians):
+            J = np.array(jac, dtype=float)
+            if J.ndim != 2 or J.shape[0] != 3:
+                raise GraspError(f"jacobians[{i}] must have shape (3, k), got {J.shape}")
+            if mats and J.shape[1] != mats[0].shape[1]:
+                raise GraspError(
+                    f"jacobians[{i}] has {J.shape[1]} columns, jacobians[0] has {mats[0].shape[1]}"
+                )
+            if not np.isfinite(J).all():
+                raise GraspError(f"jacobians[{i}] is not finite")
+            mats.append(J)
+        k = mats[0].shape[1]
+        self.jacobian_t = np.hstack([J.T for J in mats])
+        self.gravity = np.zeros(k) if gravity is None else _vector(gravity, "gravity_torques", k)
+        if limits is not None:
+            lim = _vector(limits, "torque_limits", k, allow_inf=True)
+            if (lim <= 0).any():
+                j = int(np.flatnonzero(lim <= 0)[0])
+                raise GraspError(f"torque_limits[{j}] must be > 0, got {lim[j]}")
+            self.torque_limits = lim
+        if names is None:
+            self.joint_names = tuple(f"#{j}" for j in range(k))
+        else:
+            self.joint_names = tuple(str(s) for s in names)
+            if len(self.joint_names) != k:
+                raise GraspError(f"joint_names has {len(self.joint_names)} names, expected {k}")
+
+    @property
+    def n(self) -> int:
+        """Number of contacts."""
+        return self.contacts.n
+
+    @property
+    def has_torques(self) -> bool:
+        """Whether joint torques are known (Jacobians given)."""
+        return self.jacobian_t is not None
+
+    def torques(self, forces) -> np.ndarray | None:
+        """``(k,)`` joint torques ``g + J^T f`` of ``forces (n, 3)``; None without Jacobians."""
+        if self.jacobian_t is None:
+            return None
+        return self.gravity + self.jacobian_t @ np.asarray(forces, dtype=float).ravel()
+
+    def __repr__(self) -> str:
+        k = None if self.jacobian_t is None else self.jacobian_t.shape[0]
+        return f"GraspProblem(n={self.n}, joints={k}, limited={self.limited_joints.size})"
+
+
+@dataclass(eq=False)
+class ForceSolution:
+    """The result of :func:`graspopt.solve`, common to every method.
+
+    Attributes
+    ----------
+    forces : (n, 3) float
+        Contact forces by the fingers on the object; zeros when infeasible.
+    torques : (k,) float or None
+        ``g + J^T f``; None without Jacobians.
+    intensity : float or None
+        Grasp intensity: the incircle's ``g``, or the SOCP's ``"max_intensity"`` optimum; None
+        for methods that do not define one.
+    feasible : bool
+    objective : float or None
+        Optimal objective value in the method's own units (see the method); None if infeasible.
+    status : str
+        The backend's status string.
+    solve_time : float
+        Wall time of the call, seconds, building the problem included.
+    method : str
+    reason : str or None
+        Why the result is infeasible; None when feasible.
+    problem : GraspProblem
+    extras : dict
+        Method-specific data (e.g. the incircle's ``"interval"``, ``"binding"``, ``"centre"``).
+    """
+
+    forces: np.ndarray
+    torques: np.ndarray | None
+    intensity: float | None
+    feasible: bool
+    objective: float | None
+    status: str
+    solve_time: float
+    method: str
+    reason: str | None
+    problem: GraspProblem = field(repr=False)
+    extras: dict[str, Any] = field(default_factory=dict, repr=False)
+
+    @property
+    def interval(self):
+        """The incircle's intensity :class:`~graspopt.Interval`, or None for other methods."""
+        return self.extras.get("interval")
+
+    def equilibrium_residual(self, relative: bool = False) -> float:
+        """``||G f + w||``; with ``relative``, divided by ``max(||w||, ||G f||)`` (or 1 if both 0)."""
+        Gf = self.problem.G @ self.forces.ravel()
+        res = float(np.linalg.norm(Gf + self.problem.wrench))
+        if relative:
+            scale = max(float(np.linalg.norm(self.problem.wrench)), float(np.linalg.norm(Gf)))
+            return res / scale if scale > 0 else res
+        return res
+
+    def cone_violation(self) -> float:
+        """Worst ``max(0, ||f_t|| - mu f_n)`` over contacts, newtons; 0 inside every cone."""
+        margin = self.problem.contacts.friction_margin(self.forces)
+        return float(max(0.0, -margin.min()))
+
+    def torque_ratio(self) -> float | None:
+        """Worst ``|tau_j| / tau_j,max`` over the limited joints; None without limits."""
+        idx = self.problem.limited_joints
+        if self.torques is None or idx.size == 0:
+            return None
+        return float(np.max(np.abs(self.torques[idx]) / self.problem.torque_limits[idx]))

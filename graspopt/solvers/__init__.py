@@ -1,0 +1,67 @@
+"""One entry point for every force-distribution method, in the style of qpsolvers' ``solve_qp``.
+
+``solve(problem, method, **options)`` dispatches to the method's module:
+
+=============  =========================================================================
+``incircle``   the paper's grasp centre and intensity rule (:mod:`.incircle`)
+``socp``       exact friction cones, Clarabel or cvxpy (:mod:`.socp`)
+``qp``         linearised friction pyramids through qpsolvers (:mod:`.qp`)
+=============  =========================================================================
+
+Each returns a :class:`graspopt.ForceSolution` whose ``solve_time`` is the wall time of the call.
+"""
+
+from __future__ import annotations
+
+import importlib
+import time
+
+from ..errors import GraspError
+
+__all__ = ["available_methods", "solve"]
+
+# Method name -> (module, function); modules load on first use (cvxpy and qpsolvers are heavy).
+_REGISTRY = {
+    "incircle": ("incircle", "solve_incircle"),
+    "socp": ("socp", "solve_socp"),
+    "qp": ("qp", "solve_qp_pyramid"),
+}
+
+
+def available_methods() -> tuple[str, ...]:
+    """Names accepted by :func:`solve`."""
+    return tuple(_REGISTRY)
+
+
+def solve(problem, method: str, **options):
+    """Solve a :class:`graspopt.GraspProblem` with a named method.
+
+    Parameters
+    ----------
+    problem : GraspProblem
+    method : str
+        One of :func:`available_methods`.
+    **options
+        The method's options, e.g. ``objective=``, ``backend=`` for ``"socp"``; ``solver=``,
+        ``facets=`` for ``"qp"``; ``policy=``, ``safety=`` for ``"incircle"``.
+
+    Returns
+    -------
+    ForceSolution
+
+    Raises
+    ------
+    GraspError
+        For an unknown method (the message lists the available ones) or bad options.
+    SolverError
+        When a backend fails without proving the problem infeasible.
+    """
+    entry = _REGISTRY.get(method)
+    if entry is None:
+        raise GraspError(f"unknown method {method!r}; available: {available_methods()}")
+    module, name = entry
+    fn = getattr(importlib.import_module(f".{module}", __name__), name)
+    start = time.perf_counter()
+    solution = fn(problem, **options)
+    solution.solve_time = time.perf_counter() - start
+    return solution

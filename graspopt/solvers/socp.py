@@ -1,0 +1,484 @@
+r"""Friction-cone SOCP: contact forces in the exact Coulomb cones, optimal for an objective.
+
+For ``n`` hard-finger contacts with normals ``a_i``, tangent bases ``(t_{1i}, t_{2i})`` and
+friction coefficients ``mu_i``, every objective is solved subject to
+
+.. math::
+
+    G f + w = 0, \qquad
+    \|(t_{1i}^\top f_i,\ t_{2i}^\top f_i)\| \le \mu_i\, a_i^\top f_i \quad (i = 1..n), \qquad
+    |g + J^\top f|_j \le \tau_{j,\max} \ \text{(limited joints, when torques are known)},
+
+and, with the option ``normal_force_limit=F``, ``a_i^\top f_i \le F``.
+
+Objectives (``objective=``; ``ForceSolution.objective`` is in the units given):
+
+``"min_norm"``
+    Least total force, :math:`\min \|f\|_2` (newtons). Solved as :math:`\min \tfrac12\|f\|^2`.
+``"min_max_normal"``
+    :math:`\min s` with :math:`a_i^\top f_i \le s`: the smallest largest normal force (newtons),
+    the grasping example of Lobo, Vandenberghe, Boyd and Lebret (1998).
+``"max_margin"``
+    :math:`\max s` with :math:`\|f_{t,i}\| + s \le \mu_i a_i^\top f_i` and :math:`s \ge 0`: the
+    largest uniform friction margin in newtons, the same quantity as
+    :func:`graspopt.friction_margin` (its minimum over contacts). The margin grows with the grasp
+    force, so it is bounded only by the torque limits or ``normal_force_limit``; one of them is
+    required. ``s >= 0`` keeps the exact cones, so a grasp with no feasible force is infeasible
+    here too.
+``"max_intensity"``
+    The paper's question solved optimally. Write ``f = f_m + h`` with ``f_m = -G^+ w`` the
+    manipulating forces; ``h`` is then any internal force (``G h = 0``, the whole null space of
+    ``G``, ``3n - 6`` dimensions for ``n >= 3``). The intensity is
+
+    .. math:: t(h) = \min_i \frac{a_i^\top h_i}{a_i^\top d_i},
+
+    the smallest per-contact internal normal squeeze measured against a reference internal force
+    ``d`` (option ``reference=(n, 3)``). Without a reference ``a_i^\top d_i = 1``: ``t`` is the
+    smallest internal normal force, in newtons. With the incircle's unit internal forces as the
+    reference, the incircle's grasp ``f_m + g d`` has ``t = g`` exactly, so it is a feasible point
+    and the optimum is at least the incircle's ``g``, while ``h`` ranges over all internal forces,
+    not only the incircle's direction. ``t`` is concave and positively homogeneous, so the
+    problem stays an SOCP; it is bounded by the torque limits or ``normal_force_limit`` (one is
+    required).
+``"min_torque_ratio"``
+    :math:`\min s` with :math:`|\tau_j| \le s\,\tau_{j,\max}` over the limited joints (needs them):
+    the smallest largest torque ratio (dimensionless). The hard limits stay, ``s <= 1``.
+
+Two backends compute the same optimum (``backend=``):
+
+``"clarabel"`` (default)
+    Builds the sparse conic form ``min 1/2 x'Px + q'x``, ``Ax + s = b``, ``s`` in
+    ``Zero x Nonnegative x SOC(3)^n`` with vectorised numpy and calls ``clarabel.DefaultSolver``.
+``"cvxpy"``
+    A cvxpy model written with Parameters (DPP), cached per ``(n, limited joints, objective,
+    force limit)``: a re-solve only assigns parameter values and skips canonicalisation. With
+    ``rebuild=True`` the model is built from scratch (the reference timing).
+
+Options common to both: ``max_iter``, ``time_limit`` (s) and ``tol`` (feasibility and gap
+tolerances). Solver failures (not infeasibility) raise :class:`graspopt.SolverError` with the
+backend status.
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+import warnings
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..errors import GraspError, SolverError
+from ..problem import ForceSolution, GraspProblem
+
+__all__ = ["OBJECTIVES", "SOCP_BACKENDS", "solve_socp"]
+
+OBJECTIVES = ("min_norm", "min_max_normal", "max_margin", "max_intensity", "min_torque_ratio")
+SOCP_BACKENDS = ("clarabel", "cvxpy")
+
+# Objectives whose optimum grows without bound unless forces are limited.
+_UNBOUNDED_WITHOUT_LIMITS = ("max_margin", "max_intensity")
+
+
+@dataclass
+class _Data:
+    """Per-contact and per-joint data shared by both backends."""
+
+    normals: np.ndarray  # (n, 3) a_i
+    cone_rows: np.ndarray  # (n, 3, 3): (mu_i a_i, t1_i, t2_i), the SOC's rows on contact i
+    jt: np.ndarray  # (m, 3n) limited joints' rows of J^T
+    grav: np.ndarray  # (m,)
+    lim: np.ndarray  # (m,)
+    fm_normal: np.ndarray  # (n,) a_i . f_mi
+    ref_normal: np.ndarray  # (n,) a_i . d_i of the intensity reference
+    force_limit: float | None
+
+    @property
+    def key(self) -> tuple:
+        """What fixes the model's structure: contacts, limited joints, force limit."""
+        return (self.normals.shape[0], self.lim.size, self.force_limit is not None)
+
+
+def _block_rows(vectors: np.ndarray) -> np.ndarray:
+    """``(n, 3n)`` with row ``i`` holding ``vectors[i]`` on contact ``i``'s block."""
+    n = vectors.shape[0]
+    out = np.zeros((n, n, 3))
+    out[np.arange(n), np.arange(n)] = vectors
+    return out.reshape(n, 3 * n)
+
+
+def _validate(problem: GraspProblem, objective: str, reference, normal_force_limit) -> _Data:
+    if not isinstance(problem, GraspProblem):
+        raise GraspError(f"problem must be a graspopt.GraspProblem, got {type(problem).__name__}")
+    if objective not in OBJECTIVES:
+        raise GraspError(f"unknown SOCP objective {objective!r}; available: {OBJECTIVES}")
+    c = problem.contacts
+    idx = problem.limited_joints
+    if objective == "min_torque_ratio" and idx.size == 0:
+        raise GraspError(
+            "objective 'min_torque_ratio' needs joint-torque limits (a hand, or jacobians and torque_limits)"
+        )
+    force_limit = None
+    if normal_force_limit is not None:
+        force_limit = float(normal_force_limit)
+        if not (math.isfinite(force_limit) and force_limit > 0):
+            raise GraspError(f"normal_force_limit must be finite and > 0, got {normal_force_limit}")
+    if objective in _UNBOUNDED_WITHOUT_LIMITS and idx.size == 0 and force_limit is None:
+        raise GraspError(
+            f"objective {objective!r} is unbounded without joint-torque limits; give a hand, "
+            "jacobians with torque_limits, or normal_force_limit="
+        )
+    a = c.normals
+    if reference is None:
+        ref_normal = np.ones(c.n)
+    else:
+        if objective != "max_intensity":
+            raise GraspError("reference= applies only to objective 'max_intensity'")
+        d = np.asarray(reference, dtype=float)
+        if d.shape != (c.n, 3) or not np.isfinite(d).all():
+            raise GraspError(f"reference must be a finite ({c.n}, 3) array, got shape {d.shape}")
+        ref_normal = np.einsum("ij,ij->i", d, a)
+        if (ref_normal <= 0).any():
+            i = int(np.flatnonzero(ref_normal <= 0)[0])
+            raise GraspError(f"reference[{i}] must push into the object (a . d > 0), got {ref_normal[i]}")
+    jt, grav, lim = problem.limited
+    return _Data(
+        normals=a,
+        cone_rows=np.concatenate([(c.mu[:, None] * a)[:, None], problem.tangents], axis=1),
+        jt=jt,
+        grav=grav,
+        lim=lim,
+        fm_normal=problem.manipulating_normal,
+        ref_normal=ref_normal,
+        force_limit=force_limit,
+    )
+
+
+def solve_socp(
+    problem: GraspProblem,
+    objective: str = "min_norm",
+    backend: str = "clarabel",
+    reference=None,
+    normal_force_limit: float | None = None,
+    rebuild: bool = False,
+    max_iter: int | None = None,
+    time_limit: float | None = None,
+    tol: float | None = None,
+) -> ForceSolution:
+    """Optimal contact forces in the exact friction cones (see the module docstring).
+
+    Parameters
+    ----------
+    problem : GraspProblem
+    objective : str
+        One of :data:`OBJECTIVES`.
+    backend : {"clarabel", "cvxpy"}
+    reference : (n, 3) float, optional
+        Unit internal forces that define the ``"max_intensity"`` scale (e.g. the incircle's).
+    normal_force_limit : float, optional
+        Upper bound on every normal force, newtons.
+    rebuild : bool
+        cvxpy only: build the model from scratch instead of re-using the cached DPP model.
+    max_iter, time_limit, tol
+        Passed to the backend.
+
+    Returns
+    -------
+    ForceSolution
+        ``intensity`` is set for ``"max_intensity"``; ``extras`` holds ``"objective_name"``,
+        ``"backend"``, ``"iterations"`` (Clarabel) and ``"min_internal_normal"``.
+    """
+    data = _validate(problem, objective, reference, normal_force_limit)
+    if backend not in SOCP_BACKENDS:
+        raise GraspError(f"unknown SOCP backend {backend!r}; available: {SOCP_BACKENDS}")
+    if rebuild and backend != "cvxpy":
+        raise GraspError("rebuild= applies only to backend 'cvxpy'")
+    opts = {"max_iter": max_iter, "time_limit": time_limit, "tol": tol}
+    if backend == "clarabel":
+        ok, f, aux, status, extras = _solve_clarabel(problem, objective, data, opts)
+    else:
+        ok, f, aux, status, extras = _solve_cvxpy(problem, objective, data, opts, rebuild)
+    return _result(problem, objective, backend, data, ok, f, aux, status, extras)
+
+
+def _result(problem, objective, backend, data, ok, f, aux, status, extras) -> ForceSolution:
+    n = problem.n
+    extras = {"objective_name": objective, "backend": backend, **extras}
+    if not ok:
+        return ForceSolution(
+            forces=np.zeros((n, 3)), torques=None, intensity=None, feasible=False, objective=None,
+            status=status, solve_time=0.0, method="socp",
+            reason=f"{backend} proved the SOCP infeasible ({status}): no forces in the friction cones "
+            "balance the load within the torque limits",
+            problem=problem, extras=extras,
+        )
+    forces = f.reshape(n, 3)
+    internal_normal = np.einsum("ij,ij->i", forces, data.normals) - data.fm_normal
+    extras["min_internal_normal"] = float(internal_normal.min())
+    value = float(np.linalg.norm(f)) if objective == "min_norm" else float(aux)
+    return ForceSolution(
+        forces=forces, torques=problem.torques(forces),
+        intensity=value if objective == "max_intensity" else None,
+        feasible=True, objective=value, status=status, solve_time=0.0, method="socp",
+        reason=None, problem=problem, extras=extras,
+    )
+
+
+# --------------------------------------------------------------------------- Clarabel
+
+_CLARABEL_SOLVED = ("Solved", "AlmostSolved")
+_CLARABEL_INFEASIBLE = ("PrimalInfeasible", "AlmostPrimalInfeasible")
+
+
+def _n_linear(objective: str, n: int, m: int, force_limit: bool) -> int:
+    rows = 2 * m + n * force_limit
+    if objective in ("min_max_normal", "max_intensity"):
+        rows += n
+    if objective in ("max_margin", "min_torque_ratio"):
+        rows += 1
+    return rows
+
+
+def _conic_form(problem: GraspProblem, objective: str, data: _Data):
+    r"""Dense conic form ``min q'x (+ 1/2 x'x)``, ``A x + s = b``, ``x = (f, aux)``.
+
+    Rows, in cone order: the 6 equilibrium rows (zero cone); torque limits
+    ``+-J^T f <= tau_max -+ g`` (or ``<= s tau_max -+ g``), the objective's rows and the normal
+    force limit (nonnegative cone); one ``(mu a.f - margin, t1.f, t2.f)`` block per contact
+    (SOC). Returns ``(q, A_f (rows, 3n), a_aux (rows,), b)``: the force columns and the
+    auxiliary column apart, so each is filled in place.
+    """
+    n = problem.n
+    nf = 3 * n
+    m = data.lim.size
+    has_limit = data.force_limit is not None
+    n_lin = _n_linear(objective, n, m, has_limit)
+    rows = 6 + n_lin + 3 * n
+    A_f = np.zeros((rows, nf))
+    a_aux = np.zeros(rows)
+    b = np.zeros(rows)
+    diag = np.arange(n)
+    A_f[:6] = problem.G
+    b[:6] = -problem.wrench
+    r = 6
+    if m:
+        A_f[r : r + m] = data.jt
+        A_f[r + m : r + 2 * m] = -data.jt
+        if objective == "min_torque_ratio":
+            a_aux[r : r + 2 * m] = -np.concatenate([data.lim, data.lim])
+            b[r : r + m], b[r + m : r + 2 * m] = -data.grav, data.grav
+        else:
+            b[r : r + m], b[r + m : r + 2 * m] = data.lim - data.grav, data.lim + data.grav
+        r += 2 * m
+    if objective in ("min_max_normal", "max_intensity"):
+        sign = 1.0 if objective == "min_max_normal" else -1.0
+        A_f[r : r + n].reshape(n, n, 3)[diag, diag] = sign * data.normals
+        if objective == "min_max_normal":
+            a_aux[r : r + n] = -1.0
+        else:
+            a_aux[r : r + n] = data.ref_normal
+            b[r : r + n] = -data.fm_normal
+        r += n
+    if objective == "min_torque_ratio":
+        a_aux[r], b[r] = 1.0, 1.0  # s <= 1: the hard limits
+        r += 1
+    if objective == "max_margin":
+        a_aux[r] = -1.0  # s >= 0: the exact cones
+        r += 1
+    if has_limit:
+        A_f[r : r + n].reshape(n, n, 3)[diag, diag] = data.normals
+        b[r : r + n] = data.force_limit
+        r += n
+    A_f[r:].reshape(n, 3, n, 3)[diag, :, diag, :] = -data.cone_rows
+    if objective == "max_margin":
+        a_aux[r::3] = 1.0
+    q = np.zeros(nf + (objective != "min_norm"))
+    if objective in ("min_max_normal", "min_torque_ratio"):
+        q[nf] = 1.0
+    elif objective in ("max_margin", "max_intensity"):
+        q[nf] = -1.0
+    return q, A_f, a_aux, b
+
+
+@dataclass
+class _ClarabelTemplate:
+    """One sparsity pattern's CSC matrix ``A`` (data overwritten per call), ``P`` and cones."""
+
+    P: object
+    A: object
+
+
+def _clarabel_template(objective, A_f, a_aux, mask_f, mask_aux) -> _ClarabelTemplate:
+    from scipy import sparse
+
+    nf = A_f.shape[1]
+    has_aux = objective != "min_norm"
+    pattern = np.hstack([mask_f.T, mask_aux[:, None]]) if has_aux else mask_f.T
+    A = sparse.csc_matrix(pattern.astype(float))
+    nx = nf + has_aux
+    P = sparse.identity(nx, format="csc") if objective == "min_norm" else sparse.csc_matrix((nx, nx))
+    return _ClarabelTemplate(P, A)
+
+
+# CSC templates per thread, keyed by sparsity pattern: building a scipy CSC matrix costs more than
+# the solve at this size, so the index arrays are re-used and only the values are written.
+_TEMPLATES = threading.local()
+_MAX_TEMPLATES = 256
+
+
+def _clarabel_settings(opts):
+    import clarabel
+
+    settings = clarabel.DefaultSettings()
+    settings.verbose = False
+    if opts["max_iter"] is not None:
+        settings.max_iter = int(opts["max_iter"])
+    if opts["time_limit"] is not None:
+        settings.time_limit = float(opts["time_limit"])
+    if opts["tol"] is not None:
+        settings.tol_feas = settings.tol_gap_abs = settings.tol_gap_rel = float(opts["tol"])
+    return settings
+
+
+def _solve_clarabel(problem, objective, data, opts):
+    import clarabel
+
+    q, A_f, a_aux, b = _conic_form(problem, objective, data)
+    mask_f = A_f.T != 0
+    mask_aux = a_aux != 0
+    cache = getattr(_TEMPLATES, "cache", None)
+    if cache is None or len(cache) > _MAX_TEMPLATES:
+        cache = _TEMPLATES.cache = {}
+    key = (objective, A_f.shape, mask_f.tobytes(), mask_aux.tobytes())
+    template = cache.get(key)
+    if template is None:
+        template = cache[key] = _clarabel_template(objective, A_f, a_aux, mask_f, mask_aux)
+    A = template.A
+    if objective == "min_norm":
+        A.data[:] = A_f.T[mask_f]
+    else:
+        A.data[:] = np.concatenate([A_f.T[mask_f], a_aux[mask_aux]])
+    n_lin = _n_linear(objective, problem.n, data.lim.size, data.force_limit is not None)
+    cones = [clarabel.ZeroConeT(6), clarabel.NonnegativeConeT(n_lin)] if n_lin else [clarabel.ZeroConeT(6)]
+    cones += [clarabel.SecondOrderConeT(3)] * problem.n
+    solver = clarabel.DefaultSolver(template.P, q, A, b, cones, _clarabel_settings(opts))
+    sol = solver.solve()
+    status = str(sol.status)
+    extras = {"iterations": int(sol.iterations)}
+    if status in _CLARABEL_INFEASIBLE:
+        return False, None, None, status, extras
+    if status not in _CLARABEL_SOLVED:
+        raise SolverError("Clarabel did not solve the friction-cone SOCP", backend="clarabel", status=status)
+    x = np.asarray(sol.x)
+    nf = 3 * problem.n
+    return True, x[:nf], (x[nf] if objective != "min_norm" else None), status, extras
+
+
+# --------------------------------------------------------------------------- cvxpy
+
+
+@dataclass
+class _CvxpyModel:
+    problem: object
+    params: dict
+    f: object
+    aux: object
+
+
+_CVXPY_CACHE: dict[tuple, _CvxpyModel] = {}
+
+
+def _build_cvxpy(n: int, m: int, force_limit: bool, objective: str) -> _CvxpyModel:
+    import cvxpy as cp
+
+    nf = 3 * n
+    f = cp.Variable(nf)
+    aux = None if objective == "min_norm" else cp.Variable()
+    p = {
+        "G": cp.Parameter((6, nf)),
+        "w": cp.Parameter(6),
+        "cone": cp.Parameter((n, nf)),
+        "tan1": cp.Parameter((n, nf)),
+        "tan2": cp.Parameter((n, nf)),
+    }
+    margin = aux if objective == "max_margin" else 0.0
+    cons = [
+        p["G"] @ f + p["w"] == 0,
+        cp.SOC(p["cone"] @ f - margin, cp.vstack([p["tan1"] @ f, p["tan2"] @ f]), axis=0),
+    ]
+    if m:
+        p["jt"], p["grav"], p["lim"] = cp.Parameter((m, nf)), cp.Parameter(m), cp.Parameter(m, nonneg=True)
+        tau = p["jt"] @ f + p["grav"]
+        bound = aux * p["lim"] if objective == "min_torque_ratio" else p["lim"]
+        cons += [tau <= bound, -tau <= bound]
+    if objective in ("min_max_normal", "max_intensity") or force_limit:
+        p["normal"] = cp.Parameter((n, nf))
+    if objective == "min_max_normal":
+        cons.append(p["normal"] @ f <= aux)
+    if objective == "max_intensity":
+        p["fm_normal"], p["ref_normal"] = cp.Parameter(n), cp.Parameter(n, pos=True)
+        cons.append(p["normal"] @ f - p["fm_normal"] >= cp.multiply(p["ref_normal"], aux))
+    if objective == "max_margin":
+        cons.append(aux >= 0)
+    if objective == "min_torque_ratio":
+        cons.append(aux <= 1)
+    if force_limit:
+        p["force_limit"] = cp.Parameter(nonneg=True)
+        cons.append(p["normal"] @ f <= p["force_limit"])
+    if objective == "min_norm":
+        goal = cp.Minimize(0.5 * cp.sum_squares(f))
+    elif objective in ("max_margin", "max_intensity"):
+        goal = cp.Maximize(aux)
+    else:
+        goal = cp.Minimize(aux)
+    return _CvxpyModel(cp.Problem(goal, cons), p, f, aux)
+
+
+_CVXPY_SOLVED = ("optimal", "optimal_inaccurate")
+_CVXPY_INFEASIBLE = ("infeasible", "infeasible_inaccurate")
+
+
+def _solve_cvxpy(problem, objective, data, opts, rebuild):
+    import cvxpy as cp
+
+    key = (*data.key, objective)
+    model = None if rebuild else _CVXPY_CACHE.get(key)
+    if model is None:
+        model = _build_cvxpy(*key)
+        if not rebuild:
+            _CVXPY_CACHE[key] = model
+    p = model.params
+    p["G"].value = problem.G
+    p["w"].value = problem.wrench
+    p["cone"].value = _block_rows(data.cone_rows[:, 0])
+    p["tan1"].value = _block_rows(data.cone_rows[:, 1])
+    p["tan2"].value = _block_rows(data.cone_rows[:, 2])
+    if "jt" in p:
+        p["jt"].value, p["grav"].value, p["lim"].value = data.jt, data.grav, data.lim
+    if "normal" in p:
+        p["normal"].value = _block_rows(data.normals)
+    if "fm_normal" in p:
+        p["fm_normal"].value, p["ref_normal"].value = data.fm_normal, data.ref_normal
+    if "force_limit" in p:
+        p["force_limit"].value = data.force_limit
+    kwargs = {}
+    if opts["max_iter"] is not None:
+        kwargs["max_iter"] = int(opts["max_iter"])
+    if opts["time_limit"] is not None:
+        kwargs["time_limit"] = float(opts["time_limit"])
+    if opts["tol"] is not None:
+        kwargs.update(tol_feas=opts["tol"], tol_gap_abs=opts["tol"], tol_gap_rel=opts["tol"])
+    try:
+        with warnings.catch_warnings():
+            # cvxpy warns on an inaccurate solve; the status says so instead.
+            warnings.simplefilter("ignore", UserWarning)
+            model.problem.solve(solver=cp.CLARABEL, **kwargs)
+    except cp.error.SolverError as exc:
+        raise SolverError(str(exc), backend="cvxpy", status=str(model.problem.status)) from None
+    status = str(model.problem.status)
+    if status in _CVXPY_INFEASIBLE:
+        return False, None, None, status, {}
+    if status not in _CVXPY_SOLVED:
+        raise SolverError("cvxpy did not solve the friction-cone SOCP", backend="cvxpy", status=status)
+    aux = None if model.aux is None else float(model.aux.value)
+    return True, np.asarray(model.f.value, dtype=float), aux, status, {}
