@@ -72,9 +72,9 @@ ALLEGRO_TORQUE_LIMIT = 0.7
 TRIFINGER_TORQUE_LIMIT = 0.36
 
 # Number of deterministic configurations sampled per hand to seed IK restarts.
-_IK_SEEDS = 256
+_IK_SEEDS = 512
 # IK attempts per finger (the first from q0 or the nearest seed, then the next seeds).
-_IK_ATTEMPTS = 6
+_IK_ATTEMPTS = 16
 
 
 @dataclass(frozen=True)
@@ -630,7 +630,8 @@ class Hand:
                     best_err[i] = e
                     best_q[dofs] = q[dofs]
                 it[i] += 1
-                stalled = it[i] > 3 and e > prev_err[i] - 1e-3 * tol
+                # No real progress over an iteration: a local minimum or a joint-limit corner.
+                stalled = it[i] > 3 and e > 0.999 * prev_err[i]
                 if e <= tol or stalled or it[i] > max_iter:
                     if e <= tol or attempt[i] + 1 >= _IK_ATTEMPTS:
                         active[i] = False
@@ -641,8 +642,16 @@ class Hand:
                     continue
                 prev_err[i] = e
                 J = pin.getFrameJacobian(model, data, fid, self._lwa)[:3, dofs]
-                H = J.T @ J + (e * e + 1e-9) * np.eye(len(dofs))
-                q[dofs] = np.clip(q[dofs] + np.linalg.solve(H, J.T @ err), lo[dofs], hi[dofs])
+                damping = (e * e + 1e-9) * np.eye(len(dofs))
+                step = np.linalg.solve(J.T @ J + damping, J.T @ err)
+                qi = q[dofs]
+                # Joints at a limit that the step pushes further out are frozen and the step is
+                # recomputed with the others (an active set), so clipping does not stall it.
+                blocked = ((qi <= lo[dofs]) & (step < 0)) | ((qi >= hi[dofs]) & (step > 0))
+                if blocked.any():
+                    J = J * ~blocked
+                    step = np.linalg.solve(J.T @ J + damping, J.T @ err) * ~blocked
+                q[dofs] = np.clip(qi + step, lo[dofs], hi[dofs])
         self._invalidate()
         residual = float(best_err.max())
         return best_q, bool(residual <= tol), residual

@@ -82,9 +82,9 @@ URDF_PATH = Path(__file__).resolve().parent / "urdf" / "paper_hand.urdf"
 
 
 def _f(x: float) -> str:
-    """A number as URDF text: 9 significant digits, no negative zero."""
+    """A number as URDF text: 12 significant digits, no negative zero."""
     value = float(x)
-    return "0" if abs(value) < 1e-15 else f"{value:.9g}"
+    return "0" if abs(value) < 1e-15 else f"{value:.12g}"
 
 
 def _vec(v) -> str:

@@ -37,13 +37,13 @@
     <child link="finger1_base"/>
     <origin xyz="0.045 0 0" rpy="0 0 0"/>
     <axis xyz="0 0 1"/>
-    <limit lower="-1.57079633" upper="1.57079633" effort="0.5" velocity="3"/>
+    <limit lower="-1.57079632679" upper="1.57079632679" effort="0.5" velocity="3"/>
   </joint>
   <link name="finger1_base">
     <inertial>
       <origin xyz="0 0 0.01" rpy="0 0 0"/>
       <mass value="0.04"/>
-      <inertia ixx="2.14333333e-06" ixy="0" ixz="0" iyy="2.14333333e-06" iyz="0" izz="1.62e-06"/>
+      <inertia ixx="2.14333333333e-06" ixy="0" ixz="0" iyy="2.14333333333e-06" iyz="0" izz="1.62e-06"/>
     </inertial>
     <visual>
       <origin xyz="0 0 0.01" rpy="0 0 0"/>
@@ -66,7 +66,7 @@
     <inertial>
       <origin xyz="0 0 0.025" rpy="0 0 0"/>
       <mass value="0.035"/>
-      <inertia ixx="8.00041667e-06" ixy="0" ixz="0" iyy="8.00041667e-06" iyz="0" izz="1.4175e-06"/>
+      <inertia ixx="8.00041666667e-06" ixy="0" ixz="0" iyy="8.00041666667e-06" iyz="0" izz="1.4175e-06"/>
     </inertial>
     <visual>
       <origin xyz="0 0 0.025" rpy="0 0 0"/>
@@ -125,15 +125,15 @@
   <joint name="finger2_twist" type="revolute">
     <parent link="palm"/>
     <child link="finger2_base"/>
-    <origin xyz="-0.0225 0.0389711432 0" rpy="0 0 2.0943951"/>
+    <origin xyz="-0.0225 0.0389711431703 0" rpy="0 0 2.09439510239"/>
     <axis xyz="0 0 1"/>
-    <limit lower="-1.57079633" upper="1.57079633" effort="0.5" velocity="3"/>
+    <limit lower="-1.57079632679" upper="1.57079632679" effort="0.5" velocity="3"/>
   </joint>
   <link name="finger2_base">
     <inertial>
       <origin xyz="0 0 0.01" rpy="0 0 0"/>
       <mass value="0.04"/>
-      <inertia ixx="2.14333333e-06" ixy="0" ixz="0" iyy="2.14333333e-06" iyz="0" izz="1.62e-06"/>
+      <inertia ixx="2.14333333333e-06" ixy="0" ixz="0" iyy="2.14333333333e-06" iyz="0" izz="1.62e-06"/>
     </inertial>
     <visual>
       <origin xyz="0 0 0.01" rpy="0 0 0"/>
@@ -156,7 +156,7 @@
     <inertial>
       <origin xyz="0 0 0.025" rpy="0 0 0"/>
       <mass value="0.035"/>
-      <inertia ixx="8.00041667e-06" ixy="0" ixz="0" iyy="8.00041667e-06" iyz="0" izz="1.4175e-06"/>
+      <inertia ixx="8.00041666667e-06" ixy="0" ixz="0" iyy="8.00041666667e-06" iyz="0" izz="1.4175e-06"/>
     </inertial>
     <visual>
       <origin xyz="0 0 0.025" rpy="0 0 0"/>
@@ -215,15 +215,15 @@
   <joint name="finger3_twist" type="revolute">
     <parent link="palm"/>
     <child link="finger3_base"/>
-    <origin xyz="-0.0225 -0.0389711432 0" rpy="0 0 4.1887902"/>
+    <origin xyz="-0.0225 -0.0389711431703 0" rpy="0 0 4.18879020479"/>
     <axis xyz="0 0 1"/>
-    <limit lower="-1.57079633" upper="1.57079633" effort="0.5" velocity="3"/>
+    <limit lower="-1.57079632679" upper="1.57079632679" effort="0.5" velocity="3"/>
   </joint>
   <link name="finger3_base">
     <inertial>
       <origin xyz="0 0 0.01" rpy="0 0 0"/>
       <mass value="0.04"/>
-      <inertia ixx="2.14333333e-06" ixy="0" ixz="0" iyy="2.14333333e-06" iyz="0" izz="1.62e-06"/>
+      <inertia ixx="2.14333333333e-06" ixy="0" ixz="0" iyy="2.14333333333e-06" iyz="0" izz="1.62e-06"/>
     </inertial>
     <visual>
       <origin xyz="0 0 0.01" rpy="0 0 0"/>
@@ -246,7 +246,7 @@
     <inertial>
       <origin xyz="0 0 0.025" rpy="0 0 0"/>
       <mass value="0.035"/>
-      <inertia ixx="8.00041667e-06" ixy="0" ixz="0" iyy="8.00041667e-06" iyz="0" izz="1.4175e-06"/>
+      <inertia ixx="8.00041666667e-06" ixy="0" ixz="0" iyy="8.00041666667e-06" iyz="0" izz="1.4175e-06"/>
     </inertial>
     <visual>
       <origin xyz="0 0 0.025" rpy="0 0 0"/>
@@ -305,9 +305,9 @@
   <joint name="eye_ring" type="revolute">
     <parent link="palm"/>
     <child link="eye_carriage"/>
-    <origin xyz="0 0 -0.004" rpy="0 0 1.04719755"/>
+    <origin xyz="0 0 -0.004" rpy="0 0 1.0471975512"/>
     <axis xyz="0 0 1"/>
-    <limit lower="-3.14159265" upper="3.14159265" effort="0.3" velocity="2"/>
+    <limit lower="-3.14159265359" upper="3.14159265359" effort="0.3" velocity="2"/>
   </joint>
   <link name="eye_carriage">
     <inertial>
@@ -334,9 +334,9 @@
   </joint>
   <link name="eye_link">
     <inertial>
-      <origin xyz="0 0 0.0562837838" rpy="0 0 0"/>
+      <origin xyz="0 0 0.0562837837838" rpy="0 0 0"/>
       <mass value="0.037"/>
-      <inertia ixx="3.05156036e-05" ixy="0" ixz="0" iyy="3.04556036e-05" iyz="0" izz="1.0645e-06"/>
+      <inertia ixx="3.05156036036e-05" ixy="0" ixz="0" iyy="3.04556036036e-05" iyz="0" izz="1.0645e-06"/>
     </inertial>
     <visual>
       <origin xyz="0 0 0.0425" rpy="0 0 0"/>
@@ -360,16 +360,16 @@
   <joint name="camera_joint" type="fixed">
     <parent link="eye_link"/>
     <child link="camera"/>
-    <origin xyz="-0.007 0 0.085" rpy="-1.57079633 0 1.57079633"/>
+    <origin xyz="-0.007 0 0.085" rpy="-1.57079632679 0 1.57079632679"/>
   </joint>
   <link name="camera">
   </link>
   <joint name="laser_ring" type="revolute">
     <parent link="palm"/>
     <child link="laser_carriage"/>
-    <origin xyz="0 0 -0.008" rpy="0 0 3.14159265"/>
+    <origin xyz="0 0 -0.008" rpy="0 0 3.14159265359"/>
     <axis xyz="0 0 1"/>
-    <limit lower="-3.14159265" upper="3.14159265" effort="0.3" velocity="2"/>
+    <limit lower="-3.14159265359" upper="3.14159265359" effort="0.3" velocity="2"/>
   </joint>
   <link name="laser_carriage">
     <inertial>
@@ -396,9 +396,9 @@
   </joint>
   <link name="laser_link">
     <inertial>
-      <origin xyz="0 0 0.0562837838" rpy="0 0 0"/>
+      <origin xyz="0 0 0.0562837837838" rpy="0 0 0"/>
       <mass value="0.037"/>
-      <inertia ixx="3.05156036e-05" ixy="0" ixz="0" iyy="3.04556036e-05" iyz="0" izz="1.0645e-06"/>
+      <inertia ixx="3.05156036036e-05" ixy="0" ixz="0" iyy="3.04556036036e-05" iyz="0" izz="1.0645e-06"/>
     </inertial>
     <visual>
       <origin xyz="0 0 0.0425" rpy="0 0 0"/>
@@ -422,7 +422,7 @@
   <joint name="laser_joint" type="fixed">
     <parent link="laser_link"/>
     <child link="laser"/>
-    <origin xyz="-0.007 0 0.085" rpy="-1.57079633 0 1.57079633"/>
+    <origin xyz="-0.007 0 0.085" rpy="-1.57079632679 0 1.57079632679"/>
   </joint>
   <link name="laser">
   </link>
