@@ -286,6 +286,30 @@ def test_clarabel_and_cvxpy_agree(objective, random_problems):
     assert compared >= 6
 
 
+@pytest.mark.parametrize("objective", OBJECTIVES)
+def test_cvxpy_models_are_dpp(objective):
+    from graspopt.solvers.socp import _build_cvxpy
+
+    for force_limit in (False, True):
+        assert _build_cvxpy(3, 9, force_limit, objective).problem.is_dpp()
+
+
+def test_moment_origin_is_respected():
+    """The same load written about another point gives the same forces: M_world = M_o + o x F."""
+    rng = np.random.default_rng(5)
+    prob = random_problem(rng)
+    origin = np.array([0.01, -0.02, 0.03])
+    force, moment = prob.wrench[:3], prob.wrench[3:]
+    moved = explicit_problem(prob.contacts, np.r_[force, moment - np.cross(origin, force)],
+                             JACOBIANS[id(prob)], torque_limits=prob.torque_limits,
+                             gravity_torques=prob.gravity, origin=origin)
+    a = gp.solve(prob, "socp", objective="min_norm")
+    b = gp.solve(moved, "socp", objective="min_norm")
+    assert a.feasible and b.feasible
+    np.testing.assert_allclose(a.forces, b.forces, atol=1e-6)
+    assert_physical(b)
+
+
 def test_cvxpy_dpp_cache_matches_a_rebuilt_model(random_problems):
     for prob in random_problems[:3]:
         cached = gp.solve(prob, "socp", objective="min_max_normal", backend="cvxpy")
@@ -295,7 +319,7 @@ def test_cvxpy_dpp_cache_matches_a_rebuilt_model(random_problems):
             assert cached.objective == pytest.approx(rebuilt.objective, rel=1e-7)
 
 
-def test_more_contacts_than_three(random_problems):
+def test_more_contacts_than_three():
     """Four contacts: the SOCP works for any n (the incircle does not apply)."""
     contacts, wrench = equator_grasp(0.5, 0.5, n=4)
     prob = gp.GraspProblem(contacts, wrench)
@@ -452,7 +476,8 @@ def test_infeasible_is_a_result(objective, backend):
     sol = gp.solve(weak_fingers(), "socp", objective=objective, backend=backend)
     assert not sol.feasible
     assert sol.status in ("PrimalInfeasible", "AlmostPrimalInfeasible", "infeasible", "infeasible_inaccurate")
-    assert sol.reason and sol.objective is None
+    assert sol.reason and sol.objective is None and sol.intensity is None
+    assert not sol.forces.any()
 
 
 @pytest.mark.parametrize("solver", QP_SOLVERS)

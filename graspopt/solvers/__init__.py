@@ -28,6 +28,10 @@ _REGISTRY = {
 }
 
 
+# Resolved functions, filled on first use of each method.
+_FUNCTIONS: dict = {}
+
+
 def available_methods() -> tuple[str, ...]:
     """Names accepted by :func:`solve`."""
     return tuple(_REGISTRY)
@@ -56,11 +60,13 @@ def solve(problem, method: str, **options):
     SolverError
         When a backend fails without proving the problem infeasible.
     """
-    entry = _REGISTRY.get(method)
-    if entry is None:
-        raise GraspError(f"unknown method {method!r}; available: {available_methods()}")
-    module, name = entry
-    fn = getattr(importlib.import_module(f".{module}", __name__), name)
+    fn = _FUNCTIONS.get(method)
+    if fn is None:
+        entry = _REGISTRY.get(method)
+        if entry is None:
+            raise GraspError(f"unknown method {method!r}; available: {available_methods()}")
+        module, name = entry
+        fn = _FUNCTIONS[method] = getattr(importlib.import_module(f".{module}", __name__), name)
     start = time.perf_counter()
     solution = fn(problem, **options)
     solution.solve_time = time.perf_counter() - start

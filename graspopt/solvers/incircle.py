@@ -23,7 +23,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..errors import GraspError
-from ..intensity import Interval, torque_interval
+from ..intensity import Interval, friction_interval, torque_interval
 from ..problem import ForceSolution, GraspProblem
 
 __all__ = ["solve_incircle"]
@@ -77,7 +77,9 @@ def solve_incircle(
     if not grasp.feasible:
         return _infeasible(problem, "infeasible geometry", grasp.reason, extras)
 
-    friction = grasp.intensity_interval(problem.wrench, problem.origin)
+    # The same as grasp.intensity_interval(wrench, origin), with the problem's f_m.
+    friction = friction_interval(problem.manipulating, grasp.internal, problem.contacts.normals,
+                                 problem.contacts.mu)
     torque = Interval()
     if problem.limited_joints.size:
         tau0 = problem.gravity + problem.jacobian_t @ problem.manipulating.ravel()

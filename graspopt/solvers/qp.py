@@ -28,6 +28,7 @@ directly with Clarabel: infeasible gives ``feasible=False``, otherwise
 
 from __future__ import annotations
 
+import functools
 import math
 import warnings
 
@@ -41,22 +42,24 @@ __all__ = ["QP_OBJECTIVES", "solve_qp_pyramid"]
 QP_OBJECTIVES = ("min_norm", "min_max_normal")
 
 
+@functools.lru_cache(maxsize=32)
+def _facet_angles(facets: int) -> tuple[np.ndarray, np.ndarray]:
+    theta = 2.0 * math.pi * np.arange(facets) / facets
+    return np.cos(theta)[None, :, None], np.sin(theta)[None, :, None]
+
+
 def _pyramid_rows(problem: GraspProblem, facets: int, outer: bool) -> np.ndarray:
     """``(n k, 3n)`` rows ``u_j^T - rho mu a^T`` on each contact's block."""
     c = problem.contacts
     n = c.n
-    t1, t2 = problem.tangents[:, 0], problem.tangents[:, 1]
-    theta = 2.0 * math.pi * np.arange(facets) / facets
+    cos, sin = _facet_angles(facets)
     rho = 1.0 if outer else math.cos(math.pi / facets)
     # (n, k, 3): one facet normal per contact and facet.
-    rows = (
-        np.cos(theta)[None, :, None] * t1[:, None, :]
-        + np.sin(theta)[None, :, None] * t2[:, None, :]
-        - (rho * c.mu)[:, None, None] * c.normals[:, None, :]
-    )
-    out = np.zeros((n, facets, 3 * n))
-    for i in range(n):
-        out[i, :, 3 * i : 3 * i + 3] = rows[i]
+    rows = (cos * problem.tangents[:, None, 0] + sin * problem.tangents[:, None, 1]
+            - (rho * c.mu)[:, None, None] * c.normals[:, None, :])
+    out = np.zeros((n, facets, n, 3))
+    diag = np.arange(n)
+    out[diag, :, diag, :] = rows
     return out.reshape(n * facets, 3 * n)
 
 
@@ -136,28 +139,31 @@ def solve_qp_pyramid(
     has_aux = objective == "min_max_normal"
     nx = nf + has_aux
 
-    blocks = [_pyramid_rows(problem, facets, outer)]
-    rhs = [np.zeros(n * facets)]
+    n_pyr = n * facets
     jt, grav, lim = problem.limited
-    if lim.size:
-        blocks += [jt, -jt]
-        rhs += [lim - grav, lim + grav]
-    G_in = np.vstack(blocks)
-    if has_aux:
-        normal_rows = np.zeros((n, nf))
-        normal_rows[np.repeat(np.arange(n), 3), np.arange(nf)] = problem.contacts.normals.ravel()
-        G_in = np.block([[G_in, np.zeros((G_in.shape[0], 1))], [normal_rows, -np.ones((n, 1))]])
-        rhs.append(np.zeros(n))
-    h_in = np.concatenate(rhs)
+    m = lim.size
+    rows = n_pyr + 2 * m + n * has_aux
+    G_in = np.zeros((rows, nx))
+    h_in = np.zeros(rows)
+    G_in[:n_pyr, :nf] = _pyramid_rows(problem, facets, outer)
+    if m:
+        G_in[n_pyr : n_pyr + m, :nf] = jt
+        G_in[n_pyr + m : n_pyr + 2 * m, :nf] = -jt
+        h_in[n_pyr : n_pyr + m] = lim - grav
+        h_in[n_pyr + m : n_pyr + 2 * m] = lim + grav
     A_eq = np.zeros((6, nx))
     A_eq[:, :nf] = problem.G
     b_eq = -problem.wrench
+    q = np.zeros(nx)
     if has_aux:
+        # a_i . f_i - s <= 0
+        r = n_pyr + 2 * m
+        G_in[np.repeat(np.arange(r, r + n), 3), np.arange(nf)] = problem.contacts.normals.ravel()
+        G_in[r:, nf] = -1.0
         P = regularisation * np.eye(nx)
-        q = np.zeros(nx)
         q[nf] = 1.0
     else:
-        P, q = np.eye(nx), np.zeros(nx)
+        P = np.eye(nx)
 
     if solver in qpsolvers.sparse_solvers and solver not in qpsolvers.dense_solvers:
         from scipy import sparse

@@ -35,11 +35,11 @@ Objectives (``objective=``; ``ForceSolution.objective`` is in the units given):
     the smallest per-contact internal normal squeeze measured against a reference internal force
     ``d`` (option ``reference=(n, 3)``). Without a reference ``a_i^\top d_i = 1``: ``t`` is the
     smallest internal normal force, in newtons. With the incircle's unit internal forces as the
-    reference, the incircle's grasp ``f_m + g d`` has ``t = g`` exactly, so it is a feasible point
-    and the optimum is at least the incircle's ``g``, while ``h`` ranges over all internal forces,
-    not only the incircle's direction. ``t`` is concave and positively homogeneous, so the
-    problem stays an SOCP; it is bounded by the torque limits or ``normal_force_limit`` (one is
-    required).
+    reference, the incircle's grasp ``f_m + g d`` has ``t = g`` exactly (each ratio is ``g``), so
+    it is a feasible point and the optimum is at least the incircle's ``g``, while ``h`` ranges
+    over all internal forces, not only the incircle's direction. ``t`` is concave and positively
+    homogeneous, so the problem stays an SOCP; it is bounded by the torque limits or
+    ``normal_force_limit`` (one is required).
 ``"min_torque_ratio"``
     :math:`\min s` with :math:`|\tau_j| \le s\,\tau_{j,\max}` over the limited joints (needs them):
     the smallest largest torque ratio (dimensionless). The hard limits stay, ``s <= 1``.
@@ -47,12 +47,16 @@ Objectives (``objective=``; ``ForceSolution.objective`` is in the units given):
 Two backends compute the same optimum (``backend=``):
 
 ``"clarabel"`` (default)
-    Builds the sparse conic form ``min 1/2 x'Px + q'x``, ``Ax + s = b``, ``s`` in
-    ``Zero x Nonnegative x SOC(3)^n`` with vectorised numpy and calls ``clarabel.DefaultSolver``.
+    Builds the conic form ``min 1/2 x'Px + q'x``, ``Ax + s = b``, ``s`` in
+    ``Zero(6) x Nonnegative x SOC(3)^n``, ``x = (f, aux)``, with vectorised numpy and calls
+    ``clarabel.DefaultSolver``. Constructing a scipy CSC matrix costs more than the solve at this
+    size, so the CSC index arrays are cached per sparsity pattern (per thread) and each call writes
+    only the values.
 ``"cvxpy"``
-    A cvxpy model written with Parameters (DPP), cached per ``(n, limited joints, objective,
-    force limit)``: a re-solve only assigns parameter values and skips canonicalisation. With
-    ``rebuild=True`` the model is built from scratch (the reference timing).
+    A cvxpy model written from the physics with Parameters (DPP), independently of the direct
+    path's matrices (so agreement between the two checks them), cached per thread and per
+    ``(n, limited joints, force limit, objective)``: a re-solve only assigns parameter values and
+    skips canonicalisation. ``rebuild=True`` builds it from scratch (the reference timing).
 
 Options common to both: ``max_iter``, ``time_limit`` (s) and ``tol`` (feasibility and gap
 tolerances). Solver failures (not infeasibility) raise :class:`graspopt.SolverError` with the
@@ -385,7 +389,8 @@ class _CvxpyModel:
     aux: object
 
 
-_CVXPY_CACHE: dict[tuple, _CvxpyModel] = {}
+# DPP models per thread (a cvxpy Problem holds its parameter values, so threads must not share one).
+_CVXPY_MODELS = threading.local()
 
 
 def _build_cvxpy(n: int, m: int, force_limit: bool, objective: str) -> _CvxpyModel:
@@ -441,12 +446,15 @@ _CVXPY_INFEASIBLE = ("infeasible", "infeasible_inaccurate")
 def _solve_cvxpy(problem, objective, data, opts, rebuild):
     import cvxpy as cp
 
+    cache = getattr(_CVXPY_MODELS, "cache", None)
+    if cache is None:
+        cache = _CVXPY_MODELS.cache = {}
     key = (*data.key, objective)
-    model = None if rebuild else _CVXPY_CACHE.get(key)
+    model = None if rebuild else cache.get(key)
     if model is None:
         model = _build_cvxpy(*key)
         if not rebuild:
-            _CVXPY_CACHE[key] = model
+            cache[key] = model
     p = model.params
     p["G"].value = problem.G
     p["w"].value = problem.wrench

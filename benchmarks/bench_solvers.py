@@ -1,0 +1,129 @@
+"""Force-distribution methods on three contacts with joint-torque limits: median time per solve.
+
+Run ``python -m benchmarks.bench_solvers``. The problem is the paper hand at its neutral
+configuration holding a 50 g object at its fingertips (13 dofs, Jacobians and gravity from
+Pinocchio), or with ``--random`` explicit random Jacobians of a 9-dof hand. Every row is
+``graspopt.solve(problem, ...)`` on a posed :class:`graspopt.GraspProblem`, so the direct Clarabel
+rows include building the sparse cone matrices; ``"+ GraspProblem"`` also poses the problem.
+"""
+
+from __future__ import annotations
+
+import argparse
+import warnings
+
+import numpy as np
+
+import graspopt as gp
+from benchmarks.timing import format_row, median_time
+from graspopt.solvers.socp import OBJECTIVES
+
+TARGETS = {"clarabel": 150e-6, "cvxpy": 1.5e-3, "daqp": 40e-6}
+
+
+def paper_hand_problem():
+    hand = gp.load_hand("paper")
+    q = hand.neutral()
+    tips = hand.fingertip_positions(q)
+    centre = tips.mean(axis=0)
+    normals = centre - tips
+    normals[:, 2] = 0.0
+    contacts = gp.Contacts(tips, normals, 0.8)
+    weight = np.array([0.0, 0.0, -0.05 * 9.81])
+    wrench = np.r_[weight, np.cross(centre, weight)]
+    return lambda: gp.GraspProblem(contacts, wrench, hand=hand, q=q)
+
+
+def random_problem(seed=0):
+    rng = np.random.default_rng(seed)
+    angles = 2 * np.pi * np.arange(3) / 3 + rng.uniform(-0.3, 0.3, 3)
+    points = 0.05 * np.c_[np.cos(angles), np.sin(angles), rng.uniform(-0.2, 0.2, 3)]
+    contacts = gp.Contacts(points, -points * [1.0, 1.0, 0.3], 0.6)
+    wrench = np.r_[0.0, 0.0, -0.2 * 9.81, 0.01 * rng.normal(size=3)]
+    jacobians = []
+    for i in range(3):
+        J = np.zeros((3, 9))
+        J[:, 3 * i : 3 * i + 3] = 0.05 * rng.normal(size=(3, 3))
+        jacobians.append(J)
+    return lambda: gp.GraspProblem(contacts, wrench, jacobians=jacobians, torque_limits=np.full(9, 0.6),
+                                   gravity_torques=0.01 * rng.normal(size=9))
+
+
+def clarabel_floor(problem, objective):
+    """Clarabel alone on the already-built matrices: what the Python side adds is the rest."""
+    import clarabel
+    from scipy import sparse
+
+    from graspopt.solvers import socp
+
+    data = socp._validate(problem, objective, None, None)
+    q, A_f, a_aux, b = socp._conic_form(problem, objective, data)
+    has_aux = objective != "min_norm"
+    A = sparse.csc_matrix(np.hstack([A_f, a_aux[:, None]]) if has_aux else A_f)
+    nx = A.shape[1]
+    P = sparse.identity(nx, format="csc") if not has_aux else sparse.csc_matrix((nx, nx))
+    n_lin = socp._n_linear(objective, problem.n, data.lim.size, False)
+    cones = [clarabel.ZeroConeT(6), clarabel.NonnegativeConeT(n_lin)] + [clarabel.SecondOrderConeT(3)] * 3
+    settings = clarabel.DefaultSettings()
+    settings.verbose = False
+    return lambda: clarabel.DefaultSolver(P, q, A, b, cones, settings).solve()
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--random", action="store_true",
+                        help="random 9-dof Jacobians instead of the paper hand")
+    parser.add_argument("--repeat", type=int, default=300)
+    args = parser.parse_args(argv)
+    make = random_problem() if args.random else paper_hand_problem()
+    problem = make()
+    print(f"# {'random 9-dof Jacobians' if args.random else 'paper hand, neutral q'}: {problem!r}")
+    for objective in OBJECTIVES:
+        opts = {"objective": objective}
+        check = gp.solve(problem, "socp", **opts)
+        print(f"\n## socp, objective={objective!r}: {check.status}, objective {check.objective:.6g}")
+        direct = median_time(lambda o=opts: gp.solve(problem, "socp", backend="clarabel", **o), args.repeat)
+        print(format_row("clarabel direct (matrix build included)", direct, TARGETS["clarabel"]))
+        print(format_row("clarabel direct + GraspProblem", median_time(
+            lambda o=opts: gp.solve(make(), "socp", backend="clarabel", **o), args.repeat)))
+        print(format_row("clarabel.DefaultSolver alone (prebuilt matrices)",
+                         median_time(clarabel_floor(problem, objective), args.repeat)))
+        dpp = median_time(lambda o=opts: gp.solve(problem, "socp", backend="cvxpy", **o), args.repeat // 5)
+        print(format_row("cvxpy DPP re-solve", dpp, TARGETS["cvxpy"]))
+        rebuilt = median_time(lambda o=opts: gp.solve(problem, "socp", backend="cvxpy", rebuild=True, **o),
+                              repeat=15, warmup=2)
+        print(format_row("cvxpy rebuilt every call", rebuilt))
+        mark = "ok" if rebuilt / direct >= 50 else "MISSED"
+        label = "speed-up of direct over rebuilt"
+        print(f"| {label:<52} | {rebuilt / direct:10.1f} x  |   target >=      50.0 x   {mark}")
+
+    import qpsolvers
+
+    for facets in (4, 8):
+        print(f"\n## qp, inner pyramid, {facets} facets, min_norm")
+        for solver in qpsolvers.available_solvers:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                try:
+                    sol = gp.solve(problem, "qp", solver=solver, facets=facets)
+                except gp.SolverError as exc:
+                    print(f"| {solver:<52} | failed: {exc}")
+                    continue
+                t = median_time(lambda s=solver, k=facets: gp.solve(problem, "qp", solver=s, facets=k),
+                                args.repeat // (1 if solver in ("daqp", "quadprog", "piqp") else 5))
+            label = f"{solver} ({sol.status}, |f| {sol.objective:.5g})" if sol.feasible else solver
+            print(format_row(label, t, TARGETS["daqp"] if solver == "daqp" else None))
+
+    print("\n## incircle (policy max, safety 0.9)")
+    sol = gp.solve(problem, "incircle")
+    print(f"g = {sol.intensity:.6g} in [{sol.interval.lo:.6g}, {sol.interval.hi:.6g}], upper bound set by "
+          f"{sol.extras['binding'][1]}")
+    print(format_row("incircle", median_time(lambda: gp.solve(problem, "incircle"), args.repeat)))
+    best = gp.solve(problem, "socp", objective="max_intensity", reference=sol.extras["internal"])
+    print(f"SOCP max_intensity in the incircle's units: {best.intensity:.6g} "
+          f"(incircle's largest g {sol.interval.hi:.6g})")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
