@@ -1,0 +1,553 @@
+r"""Run the force methods on the test set, one row per problem and method, on Dask.
+
+Schema
+------
+:data:`COLUMNS` fixes the columns of ``results.csv`` (see :data:`COLUMN_DOCS` for each one's
+meaning and unit); :data:`VISION_COLUMNS` those of ``vision.csv`` (one row per sensor measurement).
+Rows are sorted by ``problem_id`` then ``method``, so two runs of the same settings give the same
+file up to the timing column ``solve_time_s``.
+
+Execution
+---------
+Cells are grouped into tasks by hand, object and sample (one geometry per task, built once, crossed
+with every friction coefficient, load and noise level). Tasks run on a ``dask.distributed``
+client — a :class:`~distributed.LocalCluster` by default, or an existing scheduler — and their rows
+are appended to the CSV as they complete, so an interrupted sweep resumes where it stopped: cells
+already in the file are skipped.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+import os
+import time
+from collections.abc import Iterable
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from .testset import SETTINGS, Cell, Problem, Settings, TestSet
+
+__all__ = [
+    "COLUMNS",
+    "COLUMN_DOCS",
+    "METHODS",
+    "VISION_COLUMNS",
+    "MethodSpec",
+    "evaluate",
+    "read_rows",
+    "run",
+    "run_task",
+]
+
+
+@dataclass(frozen=True)
+class MethodSpec:
+    """A force method with its options, named by a label such as ``"socp/max_margin/clarabel"``.
+
+    Attributes
+    ----------
+    label : str
+    family : {"incircle", "socp", "qp"}
+    options : tuple of (str, value)
+        Keyword options for :func:`graspopt.solve`.
+    """
+
+    label: str
+    family: str
+    options: tuple = ()
+
+    @property
+    def kwargs(self) -> dict:
+        return dict(self.options)
+
+
+def _method_specs() -> dict[str, MethodSpec]:
+    specs = {"incircle": MethodSpec("incircle", "incircle", (("policy", "max"), ("safety", 0.9)))}
+    for objective in ("min_norm", "min_max_normal", "max_margin", "max_intensity", "min_torque_ratio"):
+        for backend in ("clarabel", "cvxpy"):
+            label = f"socp/{objective}/{backend}"
+            specs[label] = MethodSpec(label, "socp", (("objective", objective), ("backend", backend)))
+    for solver in ("daqp", "quadprog", "osqp", "piqp", "proxqp"):
+        specs[f"qp/{solver}"] = MethodSpec(f"qp/{solver}", "qp", (("solver", solver), ("facets", QP_FACETS)))
+    return specs
+
+
+#: Edges of the friction pyramid the QP baselines use.
+QP_FACETS = 8
+#: Every method label the benchmark knows.
+METHODS = _method_specs()
+#: The method whose optimum is the intensity reference.
+REFERENCE_METHOD = "socp/max_intensity/clarabel"
+# Tolerances of the true-normal checks: force margin (N) and torque ratio.
+_CONE_TOL = 1e-6
+_TORQUE_TOL = 1e-6
+
+COLUMN_DOCS = {
+    "problem_id": "cell key hand|object|sample|mu|load|noise (str)",
+    "settings": "name of the settings that produced the row (str)",
+    "hand": "hand name for graspopt.load_hand (str)",
+    "object": "object name for graspopt.load_object (str)",
+    "sample": "index of the contact triple for this hand and object (int)",
+    "mu": "Coulomb friction coefficient at every contact (-)",
+    "load_kg": "object mass; the load is its weight at the centre of mass along -z (kg)",
+    "noise_deg": "angle error imposed on every measured normal; empty for vision cells (deg)",
+    "normals": "source of the normals planned with: true, perturbed or vision (str)",
+    "normal_error_deg": "largest angle between measured and true normals over the contacts (deg)",
+    "method": "method label: incircle, socp/<objective>/<backend> or qp/<solver> (str)",
+    "family": "incircle, socp or qp (str)",
+    "objective": "SOCP objective; empty otherwise (str)",
+    "backend": "SOCP backend or QP solver; empty for incircle (str)",
+    "feasible": "the method found forces for the measured normals (0/1)",
+    "status": "the method's status string, or why the cell has no problem (str)",
+    "reason": "why the method is infeasible (str)",
+    "intensity": "grasp intensity the method reports: incircle's chosen g, SOCP max_intensity's optimum "
+                 "(smallest internal normal force) (N)",
+    "intensity_max": "incircle: top of its feasible intensity interval (friction and torque limits) (N)",
+    "socp_max_intensity": f"optimum of {REFERENCE_METHOD} with the incircle's unit internal forces as "
+                          "reference, comparable to g; empty when the incircle grasp is infeasible (N)",
+    "intensity_ratio": "intensity_max / socp_max_intensity, incircle rows (-)",
+    "friction_margin_n": "smallest mu f_n - |f_t| over contacts, measured normals (N)",
+    "angular_margin_deg": "smallest atan(mu) - angle(f, a) over contacts, measured normals (deg)",
+    "true_friction_margin_n": "as friction_margin_n with the true normals (N)",
+    "true_angular_margin_deg": "as angular_margin_deg with the true normals (deg)",
+    "torque_utilisation": "largest |tau_j| / tau_j,max over the limited joints (-)",
+    "load_multiple": "largest multiple of the load the method's force family holds: incircle direction "
+                     "(bisection), exact cones (Clarabel SOCP), 8-facet pyramid (DAQP bisection) (-)",
+    "solve_time_s": "wall time of graspopt.solve, problem build included (s)",
+    "equilibrium_residual": "|G f + w| (N, N m mixed)",
+    "cone_violation": "largest max(0, |f_t| - mu f_n), measured normals (N)",
+    "true_cone_violation": "largest max(0, |f_t| - mu f_n), true normals (N)",
+    "true_feasible": "feasible, inside every true cone and within the torque limits (0/1)",
+}
+#: Columns of ``results.csv``, in order.
+COLUMNS = tuple(COLUMN_DOCS)
+
+VISION_COLUMN_DOCS = {
+    "problem_id": "geometry key hand|object|sample (str)",
+    "hand": "hand name (str)",
+    "object": "object name (str)",
+    "sample": "contact triple index (int)",
+    "contact": "contact index 0-2 (int)",
+    "range_m": "laser-to-surface range of the measurement (m)",
+    "normal_error_deg": "angle between measured and true normal (deg)",
+    "point_error_mm": "distance between measured and true contact point (mm)",
+}
+#: Columns of ``vision.csv``, in order.
+VISION_COLUMNS = tuple(VISION_COLUMN_DOCS)
+
+
+def _float(value) -> float:
+    return math.nan if value is None else float(value)
+
+
+def _solve(problem, spec: MethodSpec):
+    """``graspopt.solve``; a backend failure becomes an infeasible solution with status ``error: ...``."""
+    import graspopt
+
+    start = time.perf_counter()
+    try:
+        return graspopt.solve(problem, spec.family, **spec.kwargs)
+    except graspopt.SolverError as exc:
+        return graspopt.ForceSolution(
+            forces=np.zeros((problem.n, 3)), torques=None, intensity=None, feasible=False, objective=None,
+            status=f"error: {exc.status}", solve_time=time.perf_counter() - start, method=spec.family,
+            reason=str(exc), problem=problem,
+        )
+
+
+def _scaled_problem(problem, scale: float):
+    """The problem with its wrench multiplied by ``scale`` (Jacobians reused, not recomputed)."""
+    import graspopt
+
+    n = problem.n
+    jacobians = [problem.jacobian_t[:, 3 * i : 3 * i + 3].T for i in range(n)]
+    return graspopt.GraspProblem(
+        problem.contacts,
+        scale * problem.wrench,
+        jacobians=jacobians,
+        torque_limits=problem.torque_limits,
+        gravity_torques=problem.gravity,
+        joint_names=problem.joint_names,
+    )
+
+
+def _largest_scale(feasible_at, upper: float = 1e3, iterations: int = 14) -> float:
+    """Largest ``s`` in ``[0, upper]`` with ``feasible_at(s)``, by doubling then bisection.
+
+    The feasible loads of the incircle and pyramid methods form an interval ``[0, s*]``: the set of
+    ``(s, forces)`` meeting convex cone and linear torque constraints is convex.
+    """
+    if not feasible_at(0.0):
+        return 0.0
+    lo, hi = 0.0, 1.0
+    while feasible_at(hi):
+        lo, hi = hi, 2 * hi
+        if hi > upper:
+            return math.inf
+    for _ in range(iterations):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if feasible_at(mid) else (lo, mid)
+    return lo
+
+
+def _load_multiple(problem, spec: MethodSpec) -> float:
+    """Largest multiple of the load the method's family holds on this problem (``inf`` beyond 1000)."""
+    if spec.family == "socp":
+        from graspopt.metrics import largest_disturbance
+
+        result = largest_disturbance(
+            problem.contacts,
+            problem.wrench,
+            jacobians=problem.jacobian_t.T,
+            gravity_torques=problem.gravity,
+            limits=problem.torque_limits,
+        )
+        return result.scale if result.feasible else 0.0
+    # Every QP backend solves the same pyramid programme: DAQP, the fastest, stands for all of them.
+    spec = METHODS["qp/daqp"] if spec.family == "qp" else spec
+    return _largest_scale(lambda s: _solve(_scaled_problem(problem, s), spec).feasible)
+
+
+def _reference_intensity(problem) -> float:
+    r"""The SOCP's largest grasp intensity measured in the incircle's units; NaN without an incircle grasp.
+
+    ``socp`` with ``objective="max_intensity"`` and ``reference`` = the incircle's unit internal
+    forces ``d`` maximises :math:`\min_i a_i \cdot h_i / a_i \cdot d_i` over every internal force
+    ``h``; the incircle's own grasp ``f_m + g d`` scores exactly ``g``, so the ratio of the incircle's
+    largest ``g`` to this optimum (at most 1) is what restricting ``h`` to the incircle's direction costs.
+    """
+    import graspopt
+
+    incircle = graspopt.incircle_grasp(problem.contacts)
+    if not incircle.feasible:
+        return math.nan
+    spec = METHODS[REFERENCE_METHOD]
+    solution = graspopt.solve(problem, spec.family, **spec.kwargs, reference=incircle.internal)
+    return _float(solution.intensity) if solution.feasible else math.nan
+
+
+def _row_base(problem: Problem, settings_name: str) -> dict:
+    cell = problem.cell
+    errors = problem.normal_errors_deg
+    return {
+        "problem_id": cell.problem_id,
+        "settings": settings_name,
+        "hand": cell.hand,
+        "object": cell.object,
+        "sample": cell.sample,
+        "mu": cell.mu,
+        "load_kg": cell.load,
+        "noise_deg": cell.noise_deg,
+        "normals": cell.normals_source,
+        "normal_error_deg": math.nan if errors is None else float(np.max(errors)),
+    }
+
+
+def evaluate(problem: Problem, methods: Iterable[str], settings_name: str = "") -> list[dict]:
+    """Solve one problem with every method and measure the results.
+
+    Parameters
+    ----------
+    problem : Problem
+        From :meth:`TestSet.problem`.
+    methods : iterable of str
+        Labels from :data:`METHODS`.
+    settings_name : str
+        Recorded in the ``settings`` column.
+
+    Returns
+    -------
+    list of dict
+        One row per method with the keys of :data:`COLUMNS`; a cell without a problem (no geometry,
+        a failed measurement) gives one row with ``method = "none"`` and the reason as its status.
+    """
+    base = _row_base(problem, settings_name)
+    if problem.problem is None:
+        row = dict.fromkeys(COLUMNS, "")
+        row.update(base, method="none", feasible=0, true_feasible=0, status=problem.reason)
+        return [row]
+    gp, truth = problem.problem, problem.true_contacts
+    socp_max = _reference_intensity(gp)
+    load_multiples: dict[tuple, float] = {}
+    rows = []
+    for label in methods:
+        spec = METHODS[label]
+        solution = _solve(gp, spec)
+        row = dict.fromkeys(COLUMNS, "")
+        row.update(base)
+        options = spec.kwargs
+        row.update(
+            method=label,
+            family=spec.family,
+            objective=options.get("objective", ""),
+            backend=options.get("backend", options.get("solver", "")),
+            feasible=int(bool(solution.feasible)),
+            status=solution.status,
+            reason=solution.reason or "",
+            solve_time_s=solution.solve_time,
+            socp_max_intensity=socp_max,
+        )
+        # Load capacity depends on the family's force set, not on the objective or the backend.
+        if spec.family not in load_multiples:
+            load_multiples[spec.family] = _load_multiple(gp, spec)
+        row["load_multiple"] = load_multiples[spec.family]
+        if solution.feasible:
+            forces = solution.forces
+            true_margin = truth.friction_margin(forces)
+            ratio = solution.torque_ratio()
+            interval = solution.interval
+            top = _float(interval.hi) if interval is not None else math.nan
+            row.update(
+                intensity=_float(solution.intensity),
+                intensity_max=top,
+                intensity_ratio=top / socp_max if socp_max > 0 else math.nan,
+                friction_margin_n=float(gp.contacts.friction_margin(forces).min()),
+                angular_margin_deg=math.degrees(float(gp.contacts.angular_margin(forces).min())),
+                true_friction_margin_n=float(true_margin.min()),
+                true_angular_margin_deg=math.degrees(float(truth.angular_margin(forces).min())),
+                torque_utilisation=_float(ratio),
+                equilibrium_residual=solution.equilibrium_residual(),
+                cone_violation=solution.cone_violation(),
+                true_cone_violation=float(max(0.0, -true_margin.min())),
+                true_feasible=int(
+                    bool(true_margin.min() >= -_CONE_TOL and (ratio is None or ratio <= 1 + _TORQUE_TOL))
+                ),
+            )
+        else:
+            row["true_feasible"] = 0
+        rows.append(row)
+    return rows
+
+
+def _vision_rows(problem: Problem) -> list[dict]:
+    g = problem.geometry
+    rows = []
+    for i, m in enumerate(problem.measurements or ()):
+        rows.append({
+            "problem_id": f"{g.hand}|{g.object}|s{g.sample}",
+            "hand": g.hand,
+            "object": g.object,
+            "sample": g.sample,
+            "contact": i,
+            "range_m": float(m.range),
+            "normal_error_deg": float(problem.normal_errors_deg[i]),
+            "point_error_mm": 1e3 * float(np.linalg.norm(np.asarray(m.point) - g.points[i])),
+        })
+    return rows
+
+
+# (method, hand) pairs this process has run once: the first call pays imports and caches (cvxpy's
+# canonicalisation per problem structure, qpsolvers' backend import) that would distort its timing.
+_WARM: set[tuple[str, str]] = set()
+
+
+def _warm_up(problem: Problem, methods) -> None:
+    for label in methods:
+        key = (label, problem.cell.hand)
+        if key not in _WARM and problem.problem is not None:
+            _solve(problem.problem, METHODS[label])
+            _WARM.add(key)
+
+
+def run_task(settings: Settings, cells: list[Cell]) -> tuple[list[dict], list[dict]]:
+    """Evaluate cells that share one geometry; the unit of work a Dask worker runs.
+
+    Returns
+    -------
+    rows, vision_rows : list of dict
+    """
+    import warnings
+
+    test_set = TestSet(settings)
+    rows, vision_rows = [], []
+    vision_done = False
+    with warnings.catch_warnings():
+        # Solver chatter (e.g. inaccurate-solution warnings) is recorded in the status column.
+        warnings.simplefilter("ignore")
+        for cell in cells:
+            problem = test_set.problem(cell)
+            _warm_up(problem, settings.methods)
+            rows += evaluate(problem, settings.methods, settings.name)
+            if problem.measurements is not None and not vision_done:
+                vision_rows += _vision_rows(problem)
+                vision_done = True
+    return rows, vision_rows
+
+
+# ---------------------------------------------------------------------------------------------
+# CSV files.
+
+
+def read_rows(path) -> list[dict]:
+    """Rows of a results CSV as dicts of strings; empty when the file does not exist."""
+    path = Path(path)
+    if not path.exists():
+        return []
+    with path.open(newline="") as fh:
+        return list(csv.DictReader(fh))
+
+
+def _format(value) -> str:
+    if isinstance(value, float):
+        return "" if math.isnan(value) else repr(value)
+    return str(value)
+
+
+def _append(path: Path, columns, rows: list[dict]) -> None:
+    new = not path.exists() or path.stat().st_size == 0
+    with path.open("a", newline="") as fh:
+        writer = csv.DictWriter(fh, fieldnames=columns)
+        if new:
+            writer.writeheader()
+        writer.writerows({k: _format(r.get(k, "")) for k in columns} for r in rows)
+        fh.flush()
+        os.fsync(fh.fileno())
+
+
+def _rewrite_sorted(path: Path, columns, keys) -> None:
+    """Sort the file's rows by ``keys``, keeping the first row of each key (resumed runs may repeat one)."""
+    rows = read_rows(path)
+    if not rows:
+        return
+    unique = {}
+    for r in rows:
+        unique.setdefault(tuple(r[k] for k in keys), r)
+    rows = [unique[k] for k in sorted(unique)]
+    tmp = path.with_suffix(".tmp")
+    with tmp.open("w", newline="") as fh:
+        writer = csv.DictWriter(fh, fieldnames=columns)
+        writer.writeheader()
+        writer.writerows(rows)
+    tmp.replace(path)
+
+
+def _check_header(path: Path, columns) -> None:
+    from graspopt.errors import GraspError
+
+    if path.exists() and path.stat().st_size:
+        with path.open(newline="") as fh:
+            header = next(csv.reader(fh), [])
+        if tuple(header) != tuple(columns):
+            raise GraspError(f"{path} has columns {header}, not this benchmark's schema; use another --out")
+
+
+# ---------------------------------------------------------------------------------------------
+# The sweep.
+
+
+def pending_tasks(settings: Settings, done: set[str]) -> list[list[Cell]]:
+    """The cells not yet in the results, grouped by geometry (hand, object, sample)."""
+    groups: dict[tuple, list[Cell]] = {}
+    for cell in TestSet(settings).cells():
+        if cell.problem_id not in done:
+            groups.setdefault((cell.hand, cell.object, cell.sample), []).append(cell)
+    return list(groups.values())
+
+
+def _client(scheduler: str | None, workers: int | None):
+    """A dask.distributed client on ``scheduler``, or on a new LocalCluster (one thread per worker)."""
+    from distributed import Client, LocalCluster
+
+    if scheduler:
+        return Client(scheduler, timeout="30s"), None
+    cluster = LocalCluster(
+        n_workers=workers or os.cpu_count() or 1,
+        threads_per_worker=1,
+        processes=True,
+        dashboard_address=None,
+        silence_logs=40,
+    )
+    return Client(cluster), cluster
+
+
+def run(
+    settings: Settings | str,
+    out_dir,
+    scheduler: str | None = None,
+    workers: int | None = None,
+    serial: bool = False,
+    progress: bool = True,
+) -> dict:
+    """Run the sweep into ``out_dir/results.csv`` (and ``vision.csv``), skipping cells already there.
+
+    Parameters
+    ----------
+    settings : Settings or str
+    out_dir : path
+        Created if missing.
+    scheduler : str, optional
+        Address of a running ``dask scheduler`` (``tcp://host:port``); its workers need
+        ``graspopt`` installed and this repository's ``benchmarks`` importable (PYTHONPATH).
+    workers : int, optional
+        Workers of the LocalCluster (default: one per CPU).
+    serial : bool
+        Run in this process without Dask (debugging, notebooks).
+    progress : bool
+        Show a tqdm progress bar over the completed tasks.
+
+    Returns
+    -------
+    dict
+        ``cells`` (total), ``skipped`` (already in the file), ``ran``, ``tasks``, ``seconds``.
+    """
+    from graspopt.errors import GraspError
+
+    if isinstance(settings, str):
+        if settings not in SETTINGS:
+            raise GraspError(f"unknown settings {settings!r}; valid: {sorted(SETTINGS)}")
+        settings = SETTINGS[settings]
+    unknown = [m for m in settings.methods if m not in METHODS]
+    if unknown:
+        raise GraspError(f"unknown method(s) {unknown}; valid: {sorted(METHODS)}")
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    results, vision = out / "results.csv", out / "vision.csv"
+    _check_header(results, COLUMNS)
+    _check_header(vision, VISION_COLUMNS)
+    done = {r["problem_id"] for r in read_rows(results)}
+    total = len(TestSet(settings).cells())
+    tasks = pending_tasks(settings, done)
+    ran = sum(len(t) for t in tasks)
+    t0 = time.perf_counter()
+    bar = None
+    if progress and tasks:
+        from tqdm.auto import tqdm
+
+        bar = tqdm(total=ran, desc=f"benchmark {settings.name}", unit="cell")
+
+    def record(cells, rows, vision_rows):
+        _append(results, COLUMNS, rows)
+        if vision_rows:
+            _append(vision, VISION_COLUMNS, vision_rows)
+        if bar is not None:
+            bar.update(len(cells))
+
+    if tasks and serial:
+        for cells in tasks:
+            record(cells, *run_task(settings, cells))
+    elif tasks:
+        from distributed import as_completed
+
+        client, cluster = _client(scheduler, workers)
+        try:
+            futures = {client.submit(run_task, settings, cells, pure=False): cells for cells in tasks}
+            for future in as_completed(futures):
+                record(futures[future], *future.result())
+        finally:
+            client.close()
+            if cluster is not None:
+                cluster.close()
+    if bar is not None:
+        bar.close()
+    _rewrite_sorted(results, COLUMNS, ("problem_id", "method"))
+    _rewrite_sorted(vision, VISION_COLUMNS, ("problem_id", "contact"))
+    return {
+        "cells": total,
+        "skipped": total - ran,
+        "ran": ran,
+        "tasks": len(tasks),
+        "seconds": time.perf_counter() - t0,
+    }

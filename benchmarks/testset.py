@@ -1,0 +1,557 @@
+r"""The benchmark's test set: grasp problems on real hands and objects, generated from a seed.
+
+A *geometry* is one contact triple on an object placed in a hand: the object's centre of mass at
+the centre of the grasping fingers' common workspace, three surface points, one per grasping
+finger, each reachable by fingertip inverse kinematics, with the true inward normals of the faces
+they lie on. Only force-closure triples (positive Ferrari–Canny epsilon at the friction
+coefficient ``closure_mu``, 0.5 by default) are kept, a property of the geometry alone, so no
+force method is favoured by the selection. The hand's other links are not checked for collision
+with the object: the benchmark compares force distributions, not reach.
+
+A *cell* crosses a geometry with a friction coefficient ``mu``, a load (the object's mass, its
+weight acting at the centre of mass along ``-z`` of the hand frame) and a normal-noise level. The
+noise level is either an angle in degrees — every measured normal is the true normal rotated by
+exactly that angle about a random axis perpendicular to it — or ``"vision"``: the normals measured
+by the hand's simulated cross-laser sensor (:func:`graspopt.vision.measure_with_hand`), aimed at
+each contact by the sensing fingers. The force methods plan with the measured normals; the
+benchmark evaluates their forces against the true ones. Contact points are the true points in
+both cases: the fingertip's position is known from the finger's kinematics.
+
+Everything random is drawn from generators seeded by a hash of the settings' seed and the
+cell's coordinates, so a cell's problem is the same whichever worker builds it and whatever
+other cells run.
+"""
+
+from __future__ import annotations
+
+import functools
+import hashlib
+import math
+from collections.abc import Iterator
+from dataclasses import dataclass, field
+
+import numpy as np
+
+__all__ = ["SETTINGS", "VISION", "Cell", "Geometry", "Problem", "Settings", "TestSet"]
+
+#: The noise level that means "normals measured by the hand's vision sensor".
+VISION = "vision"
+
+# Surface points sampled per attempt, and attempts per geometry, before giving up.
+_SURFACE_SAMPLES = 1500
+_TRIPLES_PER_ATTEMPT = 64
+_MAX_IK_TRIES = 40
+# Contacts closer than this beyond two tip radii would make the fingertips collide, metres.
+_TIP_CLEARANCE = 0.004
+# Fingertip positions sampled per finger to find the common workspace.
+_WORKSPACE_SAMPLES = 3000
+# Reach tolerance: a point is reachable when the fingertip centre it needs is this close to a sampled
+# fingertip position (the final word is the IK's).
+_REACH_TOLERANCE = 0.006
+# Standard gravity along -z of the hand frame, m/s^2.
+GRAVITY = np.array([0.0, 0.0, -9.81])
+
+
+@dataclass(frozen=True)
+class Settings:
+    """A named sweep: the axes of the test set and the methods to compare.
+
+    Attributes
+    ----------
+    name : str
+    hands : tuple of str
+        Names for :func:`graspopt.load_hand`.
+    objects : tuple of str
+        Names for :func:`graspopt.load_object` (``"random/NNN"`` with NNN in 000-499).
+    samples : int
+        Contact triples (geometries) per hand and object.
+    mus : tuple of float
+        Friction coefficients.
+    loads : tuple of float
+        Object masses, kg; the load is their weight at the centre of mass.
+    noises : tuple of float or "vision"
+        Normal-noise levels: angle errors in degrees, or :data:`VISION`.
+    methods : tuple of str
+        Method labels from :data:`benchmarks.runner.METHODS`.
+    vision_hands : tuple of str
+        Hands that carry the eye and laser fingers; ``"vision"`` cells exist only for them.
+    closure_mu : float
+        Friction coefficient of the force-closure filter on the contact triples.
+    seed : int
+    """
+
+    name: str
+    hands: tuple[str, ...]
+    objects: tuple[str, ...]
+    samples: int
+    mus: tuple[float, ...]
+    loads: tuple[float, ...]
+    noises: tuple = (0.0,)
+    methods: tuple[str, ...] = ()
+    vision_hands: tuple[str, ...] = ("paper",)
+    closure_mu: float = 0.5
+    seed: int = 0
+
+    def as_dict(self) -> dict:
+        return {
+            "name": self.name,
+            "hands": list(self.hands),
+            "objects": list(self.objects),
+            "samples": self.samples,
+            "mus": list(self.mus),
+            "loads": list(self.loads),
+            "noises": list(self.noises),
+            "methods": list(self.methods),
+            "vision_hands": list(self.vision_hands),
+            "closure_mu": self.closure_mu,
+            "seed": self.seed,
+        }
+
+
+_ALL_METHODS = (
+    "incircle",
+    *(f"socp/{obj}/{backend}" for obj in ("min_norm", "min_max_normal", "max_margin", "max_intensity",
+                                          "min_torque_ratio") for backend in ("clarabel", "cvxpy")),
+    *(f"qp/{solver}" for solver in ("daqp", "quadprog", "osqp", "piqp", "proxqp")),
+)
+_CORE_METHODS = ("incircle", "socp/max_intensity/clarabel", "socp/max_margin/clarabel", "qp/daqp")
+
+#: Named settings, smallest first. ``"tiny"`` is the test suite's, ``"quick"`` the two-minute sweep,
+#: ``"full"`` the committed results' (about 10-15 minutes on two cores).
+SETTINGS = {
+    "tiny": Settings(
+        name="tiny",
+        hands=("paper",),
+        objects=("box", "sphere"),
+        samples=1,
+        mus=(0.5, 0.8),
+        loads=(0.1,),
+        noises=(0.0, 5.0, VISION),
+        methods=_CORE_METHODS,
+    ),
+    "quick": Settings(
+        name="quick",
+        hands=("paper", "trifinger"),
+        objects=("box", "cylinder", "sphere", "duck", "random/000", "random/001"),
+        samples=2,
+        mus=(0.3, 0.5, 0.8),
+        loads=(0.2,),
+        noises=(0.0, 5.0, VISION),
+        methods=_ALL_METHODS,
+    ),
+    "full": Settings(
+        name="full",
+        hands=("paper", "trifinger", "allegro"),
+        objects=(
+            "box", "cylinder", "sphere", "capsule", "cone", "duck", "bunny",
+            *(f"random/{i:03d}" for i in range(0, 500, 25)),
+        ),
+        samples=3,
+        mus=(0.2, 0.3, 0.5, 0.8, 1.0),
+        loads=(0.1, 0.4),
+        noises=(0.0, 2.0, 5.0, 10.0, VISION),
+        methods=_ALL_METHODS,
+    ),
+}
+SETTINGS["default"] = SETTINGS["full"]
+
+
+def _stable_seed(*parts) -> int:
+    """A 63-bit seed from the parts' text, stable across processes and Python versions."""
+    digest = hashlib.sha256("|".join(str(p) for p in parts).encode()).digest()
+    return int.from_bytes(digest[:8], "little") >> 1
+
+
+def _noise_label(noise) -> str:
+    return VISION if noise == VISION else f"{float(noise):g}"
+
+
+@dataclass(frozen=True)
+class Cell:
+    """One grasp problem's coordinates in the sweep.
+
+    Attributes
+    ----------
+    hand, object : str
+    sample : int
+        Index of the contact triple for this hand and object.
+    mu : float
+    load : float
+        Object mass, kg.
+    noise : float or "vision"
+    """
+
+    hand: str
+    object: str
+    sample: int
+    mu: float
+    load: float
+    noise: float | str
+
+    @property
+    def problem_id(self) -> str:
+        """A readable key, unique in a sweep: ``hand|object|sample|mu|load|noise``."""
+        return (
+            f"{self.hand}|{self.object}|s{self.sample}|mu{self.mu:g}|m{self.load:g}|n{_noise_label(self.noise)}"
+        )
+
+    @property
+    def noise_deg(self) -> float:
+        """The angle error in degrees; NaN for vision cells (their error is measured, per contact)."""
+        return math.nan if self.noise == VISION else float(self.noise)
+
+    @property
+    def normals_source(self) -> str:
+        """``"true"``, ``"perturbed"`` or ``"vision"``."""
+        if self.noise == VISION:
+            return VISION
+        return "true" if float(self.noise) == 0.0 else "perturbed"
+
+
+@dataclass(frozen=True, eq=False)
+class Geometry:
+    """A reachable, force-closure contact triple on a placed object, hand frame.
+
+    Attributes
+    ----------
+    hand, object : str
+    sample : int
+    points : (3, 3) float
+        Contact points, metres.
+    true_normals : (3, 3) float
+        Inward unit normals of the faces the points lie on.
+    q : (nq,) float
+        Hand configuration with the fingertips on the points.
+    object_pose : (4, 4) float
+        Maps object coordinates to the hand frame.
+    centre_of_mass : (3,) float
+        In the hand frame.
+    ik_residual : float
+        Fingertip IK residual, metres.
+    reason : str or None
+        Why no geometry was found (the other fields are then empty); None on success.
+    """
+
+    hand: str
+    object: str
+    sample: int
+    points: np.ndarray = field(repr=False)
+    true_normals: np.ndarray = field(repr=False)
+    q: np.ndarray = field(repr=False)
+    object_pose: np.ndarray = field(repr=False)
+    centre_of_mass: np.ndarray = field(repr=False)
+    ik_residual: float = math.nan
+    reason: str | None = None
+
+    @property
+    def ok(self) -> bool:
+        return self.reason is None
+
+
+@dataclass(eq=False)
+class Problem:
+    """A cell made concrete: the problem the methods solve and the truth they are judged against.
+
+    Attributes
+    ----------
+    cell : Cell
+    geometry : Geometry
+    measured_normals : (3, 3) float
+        The normals the methods plan with.
+    problem : graspopt.GraspProblem
+        With the measured normals, the load's wrench about the world origin and the hand's torques.
+    true_contacts : graspopt.Contacts
+        The same points with the true normals.
+    measurements : tuple or None
+        The sensor's measurements for vision cells.
+    normal_errors_deg : (3,) float
+        Angle between measured and true normal at each contact.
+    reason : str or None
+        Why the cell has no problem (no geometry, the sensor could not measure a contact).
+    """
+
+    cell: Cell
+    geometry: Geometry
+    measured_normals: np.ndarray | None = None
+    problem: object = None
+    true_contacts: object = None
+    measurements: tuple | None = None
+    normal_errors_deg: np.ndarray | None = None
+    reason: str | None = None
+
+
+@functools.lru_cache(maxsize=8)
+def load_hand(name: str):
+    """The hand, loaded once per process (workers keep it between tasks)."""
+    import graspopt
+
+    return graspopt.load_hand(name)
+
+
+@functools.lru_cache(maxsize=64)
+def load_object(name: str):
+    """The object mesh, loaded once per process."""
+    import warnings
+
+    import graspopt
+
+    with warnings.catch_warnings():
+        # Some random objects are not watertight; their face normals are still what the fingers touch.
+        warnings.simplefilter("ignore", UserWarning)
+        return graspopt.load_object(name)
+
+
+@functools.lru_cache(maxsize=8)
+def _workspace(hand_name: str):
+    """Fingertip-centre clouds per grasping finger (k-d trees) and the common workspace centre."""
+    from scipy.spatial import cKDTree
+
+    hand = load_hand(hand_name)
+    rng = np.random.default_rng(_stable_seed("workspace", hand_name))
+    fingers = tuple(hand.grasping_fingers[:3])
+    lower, upper = np.asarray(hand.lower, float), np.asarray(hand.upper, float)
+    qs = np.tile(hand.neutral(), (_WORKSPACE_SAMPLES, 1))
+    for name in fingers:
+        idx = hand.finger_dofs(name)
+        qs[:, idx] = rng.uniform(lower[idx], upper[idx], size=(_WORKSPACE_SAMPLES, len(idx)))
+    tips = np.array([np.asarray(hand.fingertip_positions(q))[: len(fingers)] for q in qs])
+    trees = tuple(cKDTree(tips[:, i]) for i in range(len(fingers)))
+    centre = tips.reshape(-1, 3).mean(axis=0)
+    return fingers, trees, centre
+
+
+def _rotation_z_tilt(angle: float, tilt: int) -> np.ndarray:
+    c, s = math.cos(angle), math.sin(angle)
+    yaw = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+    tilts = (
+        np.eye(3),
+        np.array([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]]),
+        np.array([[0.0, 0.0, 1.0], [0.0, 1.0, 0.0], [-1.0, 0.0, 0.0]]),
+    )
+    return yaw @ tilts[tilt]
+
+
+def make_geometry(hand_name: str, object_name: str, sample: int, seed: int = 0,
+                  closure_mu: float = 0.5) -> Geometry:
+    """Generate the ``sample``-th contact triple of an object in a hand, deterministically.
+
+    The object is placed with its centre of mass at the workspace centre in a random orientation
+    (one of three tilts, a random yaw). Surface points are sampled uniformly (trimesh); a point is a
+    candidate for a finger when the fingertip centre it needs, ``p - rho a`` (tip radius ``rho``,
+    inward normal ``a``), lies near that finger's sampled workspace. Random triples, one candidate per
+    finger, with room for the fingertips and a positive Ferrari–Canny epsilon at ``closure_mu``,
+    go to the hand's IK; the first one it reaches within tolerance is the geometry.
+
+    Returns
+    -------
+    Geometry
+        With ``reason`` set when no triple is found.
+    """
+    import trimesh
+
+    import graspopt
+    from graspopt.metrics import ferrari_canny
+    from graspopt.objects import true_normal
+
+    hand = load_hand(hand_name)
+    mesh = load_object(object_name)
+    fingers, trees, centre = _workspace(hand_name)
+    rng = np.random.default_rng(_stable_seed("geometry", seed, hand_name, object_name, sample))
+    radii = np.array([hand.fingers[f].tip_radius for f in fingers])
+    min_gap = 2 * radii.max() + _TIP_CLEARANCE
+    ik_tries = 0
+    last_reason = "no surface point within reach of every finger"
+    for _attempt in range(6):
+        R = _rotation_z_tilt(rng.uniform(0, 2 * math.pi), int(rng.integers(3)))
+        pose = np.eye(4)
+        pose[:3, :3] = R
+        pose[:3, 3] = centre - R @ np.asarray(mesh.center_mass, dtype=float)
+        local, faces = trimesh.sample.sample_surface(mesh, _SURFACE_SAMPLES, seed=int(rng.integers(2**31)))
+        points = local @ R.T + pose[:3, 3]
+        normals = -np.asarray(mesh.face_normals)[faces] @ R.T
+        candidates = []
+        for i, tree in enumerate(trees):
+            dist, _ = tree.query(points - radii[i] * normals, distance_upper_bound=_REACH_TOLERANCE)
+            candidates.append(np.flatnonzero(np.isfinite(dist)))
+        if any(c.size == 0 for c in candidates):
+            continue
+        idx = np.stack([rng.choice(c, size=_TRIPLES_PER_ATTEMPT) for c in candidates], axis=1)
+        for triple in idx:
+            P = points[triple]
+            gaps = np.linalg.norm(P - P[[1, 2, 0]], axis=1)
+            if gaps.min() < min_gap:
+                continue
+            A = true_normal(mesh, P, pose)
+            contacts = graspopt.Contacts(P, A, closure_mu)
+            com = pose[:3, :3] @ np.asarray(mesh.center_mass, dtype=float) + pose[:3, 3]
+            if ferrari_canny(contacts, origin=com) <= 0.0:
+                last_reason = "no force-closure triple among the reachable ones"
+                continue
+            ik_tries += 1
+            q, ok, residual = hand.solve_ik(P, A)
+            if ok:
+                return Geometry(hand_name, object_name, sample, P, A, np.asarray(q, float), pose, com,
+                                float(residual))
+            last_reason = "fingertip IK failed on every force-closure triple"
+            if ik_tries >= _MAX_IK_TRIES:
+                break
+        if ik_tries >= _MAX_IK_TRIES:
+            break
+    empty = np.zeros((0, 3))
+    return Geometry(hand_name, object_name, sample, empty, empty, np.zeros(0), np.eye(4), np.zeros(3),
+                    reason=last_reason)
+
+
+def perturb_normals(normals: np.ndarray, angle_deg: float, rng: np.random.Generator) -> np.ndarray:
+    r"""Rotate each unit normal by exactly ``angle_deg`` about a random axis perpendicular to it.
+
+    .. math:: a' = \cos\theta\, a + \sin\theta\, (\cos\phi\, u + \sin\phi\, v), \quad \phi \sim U(0, 2\pi)
+
+    with ``(u, v)`` an orthonormal basis of the tangent plane.
+
+    Parameters
+    ----------
+    normals : (n, 3) float
+    angle_deg : float
+    rng : numpy.random.Generator
+
+    Returns
+    -------
+    (n, 3) float
+        Unit vectors at angle ``angle_deg`` from ``normals``.
+    """
+    from graspopt.metrics import tangent_basis
+
+    a = np.asarray(normals, dtype=float)
+    if angle_deg == 0.0:
+        return a.copy()
+    u, v = tangent_basis(a)
+    phi = rng.uniform(0.0, 2 * math.pi, size=len(a))
+    theta = math.radians(angle_deg)
+    tangent = np.cos(phi)[:, None] * u + np.sin(phi)[:, None] * v
+    return math.cos(theta) * a + math.sin(theta) * tangent
+
+
+def _angles_deg(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    norms = np.linalg.norm(a, axis=1) * np.linalg.norm(b, axis=1)
+    cos = np.clip(np.einsum("ij,ij->i", a, b) / norms, -1, 1)
+    return np.degrees(np.arccos(cos))
+
+
+def measure_normals(hand, geometry: Geometry, noise_px: float, rng):
+    """Aim the sensing fingers at each contact and measure it with the cross-laser sensor.
+
+    Returns
+    -------
+    (measurements, None) or (None, reason)
+    """
+    from graspopt.vision import aim_sensors, measure_with_hand
+
+    placed = load_object(geometry.object).copy().apply_transform(geometry.object_pose)
+    q = np.array(geometry.q, dtype=float)
+    measurements = []
+    for i, target in enumerate(geometry.points):
+        q, ok, why = aim_sensors(hand, target, mesh=placed, q0=q)
+        if not ok:
+            return None, f"cannot aim the sensor at contact {i}: {why}"
+        m = measure_with_hand(hand, q, placed, noise_px=noise_px, rng=rng)
+        if not m.valid:
+            return None, f"sensor failed at contact {i}: {getattr(m, 'reason', 'invalid')}"
+        measurements.append(m)
+    return tuple(measurements), None
+
+
+class TestSet:
+    """The grasp problems of a :class:`Settings`, in a fixed order.
+
+    Parameters
+    ----------
+    settings : Settings or str
+        A :class:`Settings` or a name in :data:`SETTINGS`.
+    noise_px : float
+        The vision sensor's stripe-centre noise, pixels.
+
+    Examples
+    --------
+    >>> test_set = TestSet("tiny")
+    >>> for problem in test_set:          # doctest: +SKIP
+    ...     graspopt.solve(problem.problem, "incircle")
+    """
+
+    __test__ = False  # not a pytest class
+
+    def __init__(self, settings: Settings | str, noise_px: float = 0.3):
+        from graspopt.errors import GraspError
+
+        if isinstance(settings, str):
+            if settings not in SETTINGS:
+                raise GraspError(f"unknown settings {settings!r}; valid: {sorted(SETTINGS)}")
+            settings = SETTINGS[settings]
+        self.settings = settings
+        self.noise_px = float(noise_px)
+        self._geometries: dict[tuple[str, str, int], Geometry] = {}
+        self._measurements: dict[tuple[str, str, int], tuple] = {}
+
+    def cells(self) -> list[Cell]:
+        """Every cell of the sweep, in a fixed order (hand, object, sample, mu, load, noise)."""
+        s = self.settings
+        out = []
+        for hand in s.hands:
+            noises = [n for n in s.noises if n != VISION or hand in s.vision_hands]
+            for obj in s.objects:
+                for sample in range(s.samples):
+                    for mu in s.mus:
+                        for load in s.loads:
+                            out.extend(Cell(hand, obj, sample, float(mu), float(load), n) for n in noises)
+        return out
+
+    def __len__(self) -> int:
+        return len(self.cells())
+
+    def __iter__(self) -> Iterator[Problem]:
+        for cell in self.cells():
+            yield self.problem(cell)
+
+    def geometry(self, hand: str, obj: str, sample: int) -> Geometry:
+        """The contact triple of a hand, object and sample (cached)."""
+        key = (hand, obj, sample)
+        if key not in self._geometries:
+            self._geometries[key] = make_geometry(hand, obj, sample, self.settings.seed,
+                                                  self.settings.closure_mu)
+        return self._geometries[key]
+
+    def problem(self, cell: Cell) -> Problem:
+        """The grasp problem of a cell: measured normals, the load's wrench, the hand's torques."""
+        import graspopt
+
+        geometry = self.geometry(cell.hand, cell.object, cell.sample)
+        if not geometry.ok:
+            return Problem(cell, geometry, reason=f"no geometry: {geometry.reason}")
+        rng = np.random.default_rng(_stable_seed("normals", self.settings.seed, cell.problem_id))
+        hand = load_hand(cell.hand)
+        measurements = None
+        if cell.noise == VISION:
+            # The measurement does not depend on mu or the load: seeded by the geometry, made once.
+            key = (cell.hand, cell.object, cell.sample)
+            if key not in self._measurements:
+                rng = np.random.default_rng(_stable_seed("vision", self.settings.seed, *key))
+                self._measurements[key] = measure_normals(hand, geometry, self.noise_px, rng)
+            measurements, why = self._measurements[key]
+            if measurements is None:
+                return Problem(cell, geometry, reason=why)
+            normals = np.array([m.normal for m in measurements], dtype=float)
+        else:
+            normals = perturb_normals(geometry.true_normals, float(cell.noise), rng)
+        weight = cell.load * GRAVITY
+        wrench = np.concatenate([weight, np.cross(geometry.centre_of_mass, weight)])
+        contacts = graspopt.Contacts(geometry.points, normals, cell.mu)
+        problem = graspopt.GraspProblem(contacts, wrench, hand=hand, q=geometry.q)
+        return Problem(
+            cell,
+            geometry,
+            measured_normals=contacts.normals,
+            problem=problem,
+            true_contacts=graspopt.Contacts(geometry.points, geometry.true_normals, cell.mu),
+            measurements=measurements,
+            normal_errors_deg=_angles_deg(contacts.normals, geometry.true_normals),
+        )

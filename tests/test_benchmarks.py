@@ -1,0 +1,226 @@
+"""The benchmark sweep: schema, physics of the recorded rows, resumability, Dask scheduler runs.
+
+The sweep runs once per module at the ``tiny`` settings (smaller than ``--quick``) through the CLI
+on a local Dask cluster; a second run against a ``dask scheduler`` plus one ``dask worker``
+started here must give the same rows.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+import os
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import graspopt
+from benchmarks.__main__ import main
+from benchmarks.report import headline, method_summary, shifted_geometric_mean
+from benchmarks.runner import COLUMNS, METHODS, VISION_COLUMNS, read_rows, run
+from benchmarks.testset import SETTINGS, TestSet, make_geometry, perturb_normals
+
+REPO = Path(__file__).resolve().parents[1]
+TINY = SETTINGS["tiny"]
+# Columns that legitimately differ between two runs of the same cells.
+TIMING = {"solve_time_s"}
+
+
+def _same_rows(a, b):
+    assert [r["problem_id"] + r["method"] for r in a] == [r["problem_id"] + r["method"] for r in b]
+    for ra, rb in zip(a, b, strict=True):
+        for key in COLUMNS:
+            if key in TIMING:
+                continue
+            va, vb = ra[key], rb[key]
+            try:
+                fa, fb = float(va), float(vb)
+            except ValueError:
+                assert va == vb, (ra["problem_id"], ra["method"], key)
+                continue
+            # Same inputs, same code: equal up to the backends' own floating-point nondeterminism.
+            assert fa == pytest.approx(fb, rel=1e-6, abs=1e-9, nan_ok=True), (ra["problem_id"], key)
+
+
+@pytest.fixture(scope="module")
+def tiny_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("tiny")
+    assert main(["--settings", "tiny", "--out", str(out), "--no-progress", "--workers", "1"]) == 0
+    return out
+
+
+def test_shifted_geometric_mean_matches_definition():
+    s = 1e-5
+    t = [2e-6, 3e-4, 0.05]
+    expected = ((t[0] + s) * (t[1] + s) * (t[2] + s)) ** (1 / 3) - s
+    assert shifted_geometric_mean(t) == pytest.approx(expected, rel=1e-12)
+    assert shifted_geometric_mean([7e-6] * 4) == pytest.approx(7e-6, rel=1e-12)
+    assert math.isnan(shifted_geometric_mean([]))
+
+
+def test_perturbed_normals_are_unit_and_off_by_the_angle():
+    rng = np.random.default_rng(3)
+    a = rng.normal(size=(50, 3))
+    a /= np.linalg.norm(a, axis=1, keepdims=True)
+    b = perturb_normals(a, 7.0, rng)
+    np.testing.assert_allclose(np.linalg.norm(b, axis=1), 1.0, atol=1e-12)
+    np.testing.assert_allclose(np.degrees(np.arccos(np.einsum("ij,ij->i", a, b))), 7.0, atol=1e-6)
+    np.testing.assert_array_equal(perturb_normals(a, 0.0, rng), a)
+
+
+def test_geometry_is_reachable_on_the_surface_and_deterministic():
+    g = make_geometry("paper", "duck", 1)
+    assert g.ok, g.reason
+    again = make_geometry("paper", "duck", 1)
+    np.testing.assert_array_equal(g.points, again.points)
+    hand = graspopt.load_hand("paper")
+    radii = np.array([hand.fingers[f].tip_radius for f in hand.grasping_fingers])
+    # Fingertip spheres touch the contact points from outside the object.
+    np.testing.assert_allclose(hand.fingertip_positions(g.q), g.points - radii[:, None] * g.true_normals,
+                               atol=1e-5)
+    mesh = graspopt.load_object("duck")
+    local = (g.points - g.object_pose[:3, 3]) @ g.object_pose[:3, :3]
+    _, distance, _ = mesh.nearest.on_surface(local)
+    assert distance.max() < 1e-9
+    assert graspopt.metrics.ferrari_canny(graspopt.Contacts(g.points, g.true_normals, TINY.closure_mu),
+                                          origin=g.centre_of_mass) > 0
+
+
+def test_csv_schema_report_and_plots(tiny_run):
+    with (tiny_run / "results.csv").open() as fh:
+        assert tuple(next(csv.reader(fh))) == COLUMNS
+    with (tiny_run / "vision.csv").open() as fh:
+        assert tuple(next(csv.reader(fh))) == VISION_COLUMNS
+    rows = read_rows(tiny_run / "results.csv")
+    cells = TestSet(TINY).cells()
+    assert {r["problem_id"] for r in rows} == {c.problem_id for c in cells}
+    solved = [r for r in rows if r["method"] != "none"]
+    assert {r["method"] for r in solved} == set(TINY.methods)
+    report = (tiny_run / "report.md").read_text()
+    for library in ("graspopt", "numpy", "cvxpy", "clarabel", "qpsolvers", "pinocchio", "trimesh"):
+        assert library in report
+    assert "python -m benchmarks --settings tiny" in report
+    for name in ("feasibility_vs_mu", "angular_margin", "solve_time", "true_feasibility_vs_noise",
+                 "vision_error_vs_range"):
+        png = tiny_run / "plots" / f"{name}.png"
+        assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+        assert f"plots/{name}.png" in report
+
+
+def test_rows_obey_the_physics(tiny_run):
+    rows = [r for r in read_rows(tiny_run / "results.csv") if r["method"] != "none"]
+    feasible = [r for r in rows if r["feasible"] == "1"]
+    assert feasible
+    for r in feasible:
+        assert float(r["equilibrium_residual"]) < 1e-6, r["method"]
+        assert float(r["cone_violation"]) < 1e-5, r["method"]
+        assert float(r["torque_utilisation"]) <= 1 + 1e-6, r["method"]
+        if r["normals"] == "true":
+            # Planned with the true normals: the true check agrees with the method's own.
+            assert r["true_feasible"] == "1", r["method"]
+    by_cell = {}
+    for r in rows:
+        by_cell.setdefault(r["problem_id"], {})[r["method"]] = r
+    for methods in by_cell.values():
+        incircle, socp, qp = methods["incircle"], methods["socp/max_intensity/clarabel"], methods["qp/daqp"]
+        # The incircle's grasps and the inscribed pyramid's are subsets of the exact-cone grasps.
+        assert float(incircle["load_multiple"]) <= float(socp["load_multiple"]) * (1 + 1e-4) + 1e-6
+        assert float(qp["load_multiple"]) <= float(socp["load_multiple"]) * (1 + 1e-4) + 1e-6
+        # Feasible at the load exactly when the largest load multiple reaches 1.
+        assert (incircle["feasible"] == "1") == (float(incircle["load_multiple"]) >= 1.0)
+        if incircle["feasible"] == "1":
+            assert socp["feasible"] == "1"
+            assert 0 < float(incircle["intensity_ratio"]) <= 1 + 1e-6
+            assert float(incircle["intensity"]) == pytest.approx(0.9 * float(incircle["intensity_max"]))
+    noisy = [r for r in rows if r["normals"] == "perturbed"]
+    assert noisy
+    for r in noisy:
+        assert float(r["normal_error_deg"]) == pytest.approx(float(r["noise_deg"]), abs=1e-6)
+
+
+def test_rows_reproduce_in_this_process(tiny_run):
+    """A worker's row recomputed here from the cell alone: the problem is a function of the cell."""
+    rows = read_rows(tiny_run / "results.csv")
+    row = next(r for r in rows
+               if r["method"] == "incircle" and r["feasible"] == "1" and r["normals"] == "perturbed")
+    cell = next(c for c in TestSet(TINY).cells() if c.problem_id == row["problem_id"])
+    problem = TestSet(TINY).problem(cell)
+    solution = graspopt.solve(problem.problem, "incircle", policy="max", safety=0.9)
+    assert solution.intensity == pytest.approx(float(row["intensity"]), rel=1e-9)
+    margin = problem.true_contacts.friction_margin(solution.forces).min()
+    assert margin == pytest.approx(float(row["true_friction_margin_n"]), rel=1e-9, abs=1e-12)
+
+
+def test_second_run_skips_finished_cells_and_resumes_deleted_ones(tiny_run, tmp_path):
+    before = read_rows(tiny_run / "results.csv")
+    info = run(TINY, tiny_run, serial=True, progress=False)
+    assert info["ran"] == 0 and info["skipped"] == info["cells"]
+    _same_rows(before, read_rows(tiny_run / "results.csv"))
+    # An interrupted sweep: drop one geometry's cells, rerun, get the same file back.
+    partial = tmp_path / "partial"
+    partial.mkdir()
+    dropped = before[0]["problem_id"].rsplit("|", 3)[0]
+    kept = [r for r in before if not r["problem_id"].startswith(dropped + "|")]
+    with (partial / "results.csv").open("w", newline="") as fh:
+        writer = csv.DictWriter(fh, fieldnames=COLUMNS)
+        writer.writeheader()
+        writer.writerows(kept)
+    info = run(TINY, partial, serial=True, progress=False)
+    assert info["ran"] == len({r["problem_id"] for r in before}) - len({r["problem_id"] for r in kept}) > 0
+    _same_rows(before, read_rows(partial / "results.csv"))
+
+
+def test_summary_tables_count_every_method(tiny_run):
+    rows = read_rows(tiny_run / "results.csv")
+    summary = method_summary(rows)
+    assert [s["method"] for s in summary] == [m for m in METHODS if m in TINY.methods]
+    h = headline(rows)
+    incircle = [r for r in rows if r["method"] == "incircle" and r["normals"] == "true"]
+    assert h["incircle_feasible_pct"] == pytest.approx(
+        100 * sum(r["feasible"] == "1" for r in incircle) / len(incircle))
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def _wait_for_worker(address: str, timeout: float) -> None:
+    from distributed import Client
+
+    with Client(address, timeout="20s") as client:
+        client.wait_for_workers(1, timeout=timeout)
+
+
+def test_scheduler_address_run_matches_the_default_run(tiny_run, tmp_path):
+    port = _free_port()
+    address = f"tcp://127.0.0.1:{port}"
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(REPO), os.environ.get("PYTHONPATH", "")])}
+    dask = [sys.executable, "-m", "dask"]
+    procs = [subprocess.Popen([*dask, "scheduler", "--host", "127.0.0.1", "--port", str(port),
+                               "--no-dashboard"], env=env, cwd=tmp_path,
+                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)]
+    try:
+        time.sleep(1.0)
+        procs.append(subprocess.Popen([*dask, "worker", address, "--nworkers", "1", "--nthreads", "1",
+                                       "--no-dashboard"], env=env, cwd=tmp_path,
+                                      stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))
+        _wait_for_worker(address, timeout=40)
+        out = tmp_path / "remote"
+        assert main(["--settings", "tiny", "--out", str(out), "--no-progress", "--scheduler", address]) == 0
+    finally:
+        for p in reversed(procs):
+            p.terminate()
+        for p in reversed(procs):
+            try:
+                p.wait(timeout=10)
+            except subprocess.TimeoutExpired:
+                p.kill()
+    _same_rows(read_rows(tiny_run / "results.csv"), read_rows(out / "results.csv"))
+    assert read_rows(tiny_run / "vision.csv") == read_rows(out / "vision.csv")
