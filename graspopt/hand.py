@@ -105,6 +105,9 @@ def _pin():
     return pin
 
 
+_F64 = np.dtype(np.float64)
+
+
 def _as_se3(placement):
     """A ``pin.SE3`` from an SE3 or a ``(4, 4)`` homogeneous matrix."""
     pin = _pin()
@@ -260,6 +263,12 @@ class Hand:
                 A1[3 * i + c_, (3 * i + a_) * 6 + 3 + b_] = -eps[a_, c_, b_]
         self._A0, self._A1 = A0, A1
         self._points_shape = (n, 3)
+        self._jac_shape = (n, 3, self.nv)
+        self._ones = np.ones(3 * n * self.nv)
+        self._q_shape = (self.nq,)
+        # Bound Pinocchio functions for the hot path.
+        self._joint_jacobians = pin.computeJointJacobians
+        self._gravity = pin.computeGeneralizedGravity
         self._q_key = None  # q.tobytes() of the configuration self._data holds
         # data.J, a view that computeJointJacobians refills: column k is joint k's spatial
         # velocity in the world frame (linear part at the world origin).
@@ -395,10 +404,9 @@ class Hand:
 
     def _q_array(self, q) -> np.ndarray:
         """``q`` as a finite ``(nq,)`` float array, not copied when it already is one."""
-        if type(q) is np.ndarray and q.dtype == np.float64 and q.shape == (self.nq,):
-            if q.tobytes() == self._q_key:
-                return q
-            if math.isfinite(np.dot(q, q)):
+        if type(q) is np.ndarray and q.dtype is _F64 and q.shape == self._q_shape:
+            # Bytes equal to the cached configuration's were validated already.
+            if q.tobytes() == self._q_key or math.isfinite(np.dot(q, q)):
                 return q
         try:
             arr = np.array(q, dtype=float).reshape(-1) if np.ndim(q) <= 1 else None
@@ -418,15 +426,34 @@ class Hand:
         return self._dofs[name].copy()
 
     # ---------------------------------------------------------------- kinematics
-    def _update(self, q) -> None:
-        """Forward kinematics and joint Jacobians at ``q`` unless the private workspace holds them."""
-        key = q.tobytes()
-        if key == self._q_key:
-            return
-        _pin().computeJointJacobians(self.model, self._data, q)
-        self._tips = None
-        self._jac_key = None
+    def _update(self, q, checked: bool = True) -> np.ndarray:
+        """Forward kinematics and joint Jacobians at ``q`` unless the private workspace holds them.
+
+        Returns ``q`` as a float array. With ``checked=False`` a float array of the right shape
+        is not tested for finiteness: the caller checks its (non-finite) result instead, one
+        reduction for all its inputs, and calls :meth:`_diagnose` when it fails.
+        """
+        if type(q) is np.ndarray and q.dtype is _F64 and q.shape == self._q_shape:
+            key = q.tobytes()
+            if key == self._q_key:
+                return q
+            if checked and not math.isfinite(np.dot(q, q)):
+                q = self._q_array(q)
+        else:
+            q = self._q_array(q)
+            key = q.tobytes()
+        self._joint_jacobians(self.model, self._data, q)
+        self._tips = self._jac_key = None
         self._q_key = key
+        return q
+
+    def _diagnose(self, what: str, q, **arrays) -> None:
+        """Raise the error that explains a non-finite ``what``: a bad input, else an overflow."""
+        self._invalidate()
+        self._q_array(q)
+        for name, value in arrays.items():
+            self._points(value, name)
+        raise GraspError(f"{what} overflowed: inputs too large")
 
     def _invalidate(self) -> None:
         """Forget the cached kinematics (after the private workspace was used at another q)."""
@@ -442,25 +469,25 @@ class Hand:
 
     def fingertip_positions(self, q) -> np.ndarray:
         """Tip-sphere centres of the grasping fingers, ``(n_fingers, 3) float``, in finger order."""
-        self._update(self._q_array(q))
+        self._update(q)
         return self._tip_centres().copy()
 
     def frame_pose(self, q, frame: str) -> np.ndarray:
         """Placement of ``frame`` in the hand frame, ``(4, 4) float``."""
         frame_id = self._frame_id(frame)
-        self._update(self._q_array(q))
+        self._update(q)
         return _pin().updateFramePlacement(self.model, self._data, frame_id).homogeneous
 
     def frame_jacobian(self, q, frame: str) -> np.ndarray:
         """Jacobian of ``frame``'s origin, ``(6, nv) float`` (linear; angular), world-aligned axes."""
         frame_id = self._frame_id(frame)
-        self._update(self._q_array(q))
+        self._update(q)
         return _pin().getFrameJacobian(self.model, self._data, frame_id, self._lwa)
 
     def _points(self, points, name: str = "points") -> np.ndarray:
         """``points`` as a finite ``(n_fingers, 3)`` float array (not copied when it is one)."""
         n = len(self._tip_ids)
-        if type(points) is np.ndarray and points.dtype == np.float64 and points.shape == (n, 3):
+        if type(points) is np.ndarray and points.dtype is _F64 and points.shape == (n, 3):
             flat = points.ravel()
             if math.isfinite(np.dot(flat, flat)):
                 return points
@@ -477,17 +504,21 @@ class Hand:
         return p
 
     def _contact_jacobian_stack(self, q, points) -> np.ndarray:
-        """Read-only ``(n, 3, nv)`` contact Jacobians at ``(q, points)``, cached."""
-        self._update(q)
+        """Read-only ``(n, 3, nv)`` contact Jacobians at ``points`` and the q of the last
+        :meth:`_update` (``q`` only for error messages), cached."""
         p = points
-        # The bytes of a validated array match only an identical array: no need to re-check.
-        if not (type(p) is np.ndarray and p.dtype == np.float64 and p.shape == self._points_shape
-                and p.tobytes() == self._jac_key):
+        if not (type(p) is np.ndarray and p.dtype is _F64 and p.shape == self._points_shape):
             p = self._points(points)
+        key = p.tobytes()
+        if key != self._jac_key:
             A = self._A0 + np.dot(p.ravel(), self._A1).reshape(self._A0.shape)
-            jac = (np.dot(A, self._J) * self._support_mask).reshape(-1, 3, self.nv)
+            jac = np.dot(A, self._J) * self._support_mask
+            # One reduction checks q and points: a NaN or inf in either reaches every entry.
+            if not math.isfinite(np.dot(jac.ravel(), self._ones)):
+                self._diagnose("contact Jacobians", q, points=points)
+            jac = jac.reshape(self._jac_shape)
             jac.setflags(write=False)
-            self._jac, self._jac_key = jac, p.tobytes()
+            self._jac, self._jac_key = jac, key
         return self._jac
 
     def contact_jacobians(self, q, points) -> list[np.ndarray]:
@@ -512,7 +543,8 @@ class Hand:
             One Jacobian per grasping finger, in finger order. Read-only views of a cache
             (copy one to modify it).
         """
-        return list(self._contact_jacobian_stack(self._q_array(q), points))
+        q = self._update(q, checked=False)
+        return list(self._contact_jacobian_stack(q, points))
 
     def gravity_torques(self, q) -> np.ndarray:
         """Generalized gravity ``g(q)``, ``(nv,) float``: the torques that hold the hand still."""
@@ -520,9 +552,12 @@ class Hand:
         return _pin().computeGeneralizedGravity(self.model, self._gravity_data, q).copy()
 
     def _force_torques(self, q, points, forces) -> np.ndarray:
-        """``sum_i J_i(q, p_i)^T f_i``, ``(nv,)``."""
+        """``sum_i J_i(q, p_i)^T f_i``, ``(nv,)``, at the q of the last :meth:`_update`."""
         J = self._contact_jacobian_stack(q, points)
-        return np.dot(self._points(forces, "forces").ravel(), J.reshape(-1, self.nv))
+        f = forces
+        if not (type(f) is np.ndarray and f.dtype is _F64 and f.shape == self._points_shape):
+            f = self._points(forces, "forces")
+        return np.dot(f.ravel(), J.reshape(-1, self.nv))
 
     def joint_torques(self, q, points, forces) -> np.ndarray:
         r"""Joint torques :math:`\tau = g(q) + \sum_i J_i(q, p_i)^T f_i`, ``(nv,) float``.
@@ -535,9 +570,11 @@ class Hand:
         forces : (n_fingers, 3) float
             Forces applied BY the fingers ON the object (N).
         """
-        q = self._q_array(q)
-        g = _pin().computeGeneralizedGravity(self.model, self._gravity_data, q)
-        return g + self._force_torques(q, points, forces)
+        q = self._update(q, checked=False)
+        tau = self._gravity(self.model, self._gravity_data, q) + self._force_torques(q, points, forces)
+        if not math.isfinite(np.dot(tau, tau)):
+            self._diagnose("joint torques", q, points=points, forces=forces)
+        return tau
 
     # ---------------------------------------------------------------- inverse kinematics
     def _seed_table(self):
@@ -695,6 +732,7 @@ class Hand:
         d = self._points(internal, "internal")
         a = self._points(normals, "normals")
         friction = friction_interval(fm, d, a, mu)
+        self._update(q)
         loaded = np.flatnonzero(np.any(self._contact_jacobian_stack(q, p) != 0.0, axis=(0, 1)))
         dofs = np.union1d(self._finger_dof_union, loaded)
         tau0 = self.gravity_torques(q) + self._force_torques(q, p, fm)

@@ -394,6 +394,7 @@ def test_urdf_that_fails_to_load_names_the_path(tmp_path):
         Hand.from_urdf(broken, [finger], base_placements=[np.eye(4)])
 
 
+@pytest.mark.filterwarnings("ignore:invalid value encountered:RuntimeWarning")
 def test_bad_q_and_points_are_rejected(paper):
     with pytest.raises(GraspError, match=r"shape \(13,\)"):
         paper.fingertip_positions(np.zeros(12))
@@ -403,6 +404,14 @@ def test_bad_q_and_points_are_rejected(paper):
     q[4] = np.nan
     with pytest.raises(GraspError, match=r"q\[4\].*not finite"):
         paper.contact_jacobians(q, np.zeros((3, 3)))
+    with pytest.raises(GraspError, match=r"q\[4\].*not finite"):
+        paper.joint_torques(q, np.zeros((3, 3)), np.zeros((3, 3)))
+    with pytest.raises(GraspError, match=r"q\[4\].*not finite"):
+        paper.fingertip_positions(q)
+    points = np.zeros((3, 3))
+    points[1, 0] = np.nan
+    with pytest.raises(GraspError, match=r"points\[1\] is not finite"):
+        paper.contact_jacobians(paper.neutral(), points)
     with pytest.raises(GraspError, match=r"points must have shape \(3, 3\)"):
         paper.contact_jacobians(paper.neutral(), np.zeros((2, 3)))
     forces = np.zeros((3, 3))

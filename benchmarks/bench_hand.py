@@ -1,0 +1,72 @@
+"""Hand kinematics timings: the grasp hot path and three-finger IK, for each hand.
+
+Run ``python -m benchmarks.bench_hand``. Rows:
+
+* ``hot path``: at a new configuration every call (no cache hit), forward kinematics and the
+  three contact Jacobians (``contact_jacobians``) then the joint torques
+  ``g(q) + sum J_i^T f_i`` (``joint_torques``). Target <= 20 us.
+* ``fingertips``: ``fingertip_positions`` at a new configuration.
+* ``IK``: ``solve_ik`` for one three-finger grasp, targets from forward kinematics of random
+  in-limit configurations, from the default start. Target <= 2 ms.
+"""
+
+from __future__ import annotations
+
+import itertools
+
+import numpy as np
+
+from benchmarks.timing import format_row, median_time
+from graspopt import load_hand
+from graspopt.hand import HAND_NAMES
+
+HOT_TARGET = 20e-6
+IK_TARGET = 2e-3
+
+
+def bench(name: str) -> list[str]:
+    hand = load_hand(name)
+    rng = np.random.default_rng(0)
+    span = hand.upper - hand.lower
+    configs = [hand.lower + span * (0.05 + 0.9 * rng.random(hand.nq)) for _ in range(257)]
+    points = hand.fingertip_positions(configs[0]) + 0.005
+    forces = rng.normal(size=points.shape)
+    cycle = itertools.cycle(configs)
+
+    def hot():
+        q = next(cycle)
+        hand.contact_jacobians(q, points)
+        hand.joint_torques(q, points, forces)
+
+    def tips():
+        hand.fingertip_positions(next(cycle))
+
+    radii = np.array([hand.fingers[f].tip_radius for f in hand.grasping_fingers])
+    grasps = []
+    for q in configs[:64]:
+        normals = rng.normal(size=points.shape)
+        normals /= np.linalg.norm(normals, axis=1, keepdims=True)
+        grasps.append((hand.fingertip_positions(q) + radii[:, None] * normals, normals))
+    solved = [hand.solve_ik(p, a)[1] for p, a in grasps]
+    grasp_cycle = itertools.cycle(grasps)
+
+    def ik():
+        hand.solve_ik(*next(grasp_cycle))
+
+    return [
+        format_row(f"{name}: FK + 3 contact Jacobians + torques", median_time(hot, 2000), HOT_TARGET),
+        format_row(f"{name}: fingertip positions", median_time(tips, 2000)),
+        format_row(f"{name}: IK, three-finger grasp ({sum(solved)}/{len(solved)} solved)",
+                   median_time(ik, 128, warmup=4), IK_TARGET),
+    ]
+
+
+def main() -> None:
+    print(f"| {'what':<52} | {'median':>13} |")
+    for name in HAND_NAMES:
+        for row in bench(name):
+            print(row)
+
+
+if __name__ == "__main__":
+    main()
