@@ -112,6 +112,8 @@ def test_problem_validation_names_fields():
         gp.GraspProblem(contacts, wrench, torque_limits=np.ones(9))
     with pytest.raises(gp.GraspError, match="hand needs a configuration"):
         gp.GraspProblem(contacts, wrench, hand=object())
+    with pytest.raises(gp.GraspError, match="not both"):
+        gp.GraspProblem(contacts, wrench, hand=object(), jacobians=jacs)
 
 
 def test_precomputed_data():
@@ -139,6 +141,10 @@ def test_unknown_names_list_the_valid_ones():
         gp.solve(prob, "socp", objective="max_security")
     with pytest.raises(gp.GraspError, match=r"available.*daqp"):
         gp.solve(prob, "qp", solver="gurobi_but_not_installed")
+    with pytest.raises(gp.GraspError, match=r"no option\(s\) \['safty'\]; valid: .*'safety'"):
+        gp.solve(prob, "incircle", safty=0.9)
+    with pytest.raises(gp.GraspError, match="'daqp' rejected the options"):
+        gp.solve(prob, "qp", solver="daqp", not_an_option=1)
     with pytest.raises(gp.GraspError, match="unbounded without joint-torque limits"):
         gp.solve(prob, "socp", objective="max_intensity")
     with pytest.raises(gp.GraspError, match="needs joint-torque limits"):
@@ -227,13 +233,9 @@ def test_sphere_max_margin_and_intensity_under_a_force_cap(backend):
 
 @pytest.mark.parametrize("backend", ["clarabel", "cvxpy"])
 def test_min_torque_ratio_with_identity_jacobians(backend):
-    """J_i = c I: tau is c times the forces, and the best ratio is c max|f component| / L.
-
-    One finger of the equator grasp sits on the x axis, so its force has x-component -f_n with
-    f_n >= m g / (3 mu); its z component carries m g / 3. Any balancing forces have
-    sum of x-components 0 and each finger's f_n bounded below, so the SOCP's ratio is checked
-    against an independent LP over the same constraints through a second solver (scipy HiGHS).
-    """
+    """J_i = c I, so |tau| <= s L is a box on the force components: the exact-cone optimum lies
+    between the LPs (scipy HiGHS, an independent solver) over the 64-facet outer and inner
+    pyramids, which differ by cos(pi / 64)."""
     from scipy.optimize import linprog
 
     mass, mu, c, lim = 0.3, 0.7, 0.04, 1.0

@@ -14,6 +14,7 @@ Each returns a :class:`graspopt.ForceSolution` whose ``solve_time`` is the wall 
 from __future__ import annotations
 
 import importlib
+import inspect
 import time
 
 from ..errors import GraspError
@@ -28,8 +29,9 @@ _REGISTRY = {
 }
 
 
-# Resolved functions, filled on first use of each method.
+# Resolved functions and their keyword options (None: any, passed through), filled on first use.
 _FUNCTIONS: dict = {}
+_OPTIONS: dict = {}
 
 
 def available_methods() -> tuple[str, ...]:
@@ -67,6 +69,14 @@ def solve(problem, method: str, **options):
             raise GraspError(f"unknown method {method!r}; available: {available_methods()}")
         module, name = entry
         fn = _FUNCTIONS[method] = getattr(importlib.import_module(f".{module}", __name__), name)
+        params = list(inspect.signature(fn).parameters.values())[1:]
+        passthrough = any(p.kind is p.VAR_KEYWORD for p in params)
+        _OPTIONS[method] = None if passthrough else tuple(p.name for p in params)
+    valid = _OPTIONS[method]
+    if valid is not None:
+        unknown = sorted(set(options) - set(valid))
+        if unknown:
+            raise GraspError(f"method {method!r} has no option(s) {unknown}; valid: {valid}")
     start = time.perf_counter()
     solution = fn(problem, **options)
     solution.solve_time = time.perf_counter() - start

@@ -172,10 +172,17 @@ def solve_qp_pyramid(
                                sparse.csc_matrix(A_eq), b_eq)
     else:
         qp = qpsolvers.Problem(P, q, G_in, h_in, A_eq, b_eq)
-    with warnings.catch_warnings():
-        # The backends warn on a non-optimal exit; the status is reported instead.
-        warnings.simplefilter("ignore")
-        sol = qpsolvers.solve_problem(qp, solver=solver, **solver_options)
+    try:
+        with warnings.catch_warnings():
+            # The backends warn on a non-optimal exit; the status is reported instead.
+            warnings.simplefilter("ignore")
+            sol = qpsolvers.solve_problem(qp, solver=solver, **solver_options)
+    except qpsolvers.QPError as exc:
+        raise SolverError(str(exc), backend=solver, status=type(exc).__name__) from None
+    except TypeError as exc:
+        # The backend's own function rejects an option it does not know.
+        options = sorted(solver_options)
+        raise GraspError(f"QP solver {solver!r} rejected the options {options}: {exc}") from None
     status = _backend_status(sol)
     extras = {"solver": solver, "facets": facets, "outer": outer, "objective_name": objective}
     if not sol.found or sol.x is None or not np.isfinite(sol.x).all():

@@ -310,9 +310,11 @@ class _ClarabelTemplate:
 
     P: object
     A: object
+    cones: list
 
 
-def _clarabel_template(objective, A_f, a_aux, mask_f, mask_aux) -> _ClarabelTemplate:
+def _clarabel_template(objective, A_f, a_aux, mask_f, mask_aux, n_lin) -> _ClarabelTemplate:
+    import clarabel
     from scipy import sparse
 
     nf = A_f.shape[1]
@@ -321,7 +323,9 @@ def _clarabel_template(objective, A_f, a_aux, mask_f, mask_aux) -> _ClarabelTemp
     A = sparse.csc_matrix(pattern.astype(float))
     nx = nf + has_aux
     P = sparse.identity(nx, format="csc") if objective == "min_norm" else sparse.csc_matrix((nx, nx))
-    return _ClarabelTemplate(P, A)
+    cones = [clarabel.ZeroConeT(6), clarabel.NonnegativeConeT(n_lin)] if n_lin else [clarabel.ZeroConeT(6)]
+    cones += [clarabel.SecondOrderConeT(3)] * (nf // 3)
+    return _ClarabelTemplate(P, A, cones)
 
 
 # CSC templates per thread, keyed by sparsity pattern: building a scipy CSC matrix costs more than
@@ -353,19 +357,17 @@ def _solve_clarabel(problem, objective, data, opts):
     cache = getattr(_TEMPLATES, "cache", None)
     if cache is None or len(cache) > _MAX_TEMPLATES:
         cache = _TEMPLATES.cache = {}
-    key = (objective, A_f.shape, mask_f.tobytes(), mask_aux.tobytes())
+    n_lin = _n_linear(objective, problem.n, data.lim.size, data.force_limit is not None)
+    key = (objective, A_f.shape, n_lin, mask_f.tobytes(), mask_aux.tobytes())
     template = cache.get(key)
     if template is None:
-        template = cache[key] = _clarabel_template(objective, A_f, a_aux, mask_f, mask_aux)
+        template = cache[key] = _clarabel_template(objective, A_f, a_aux, mask_f, mask_aux, n_lin)
     A = template.A
     if objective == "min_norm":
         A.data[:] = A_f.T[mask_f]
     else:
         A.data[:] = np.concatenate([A_f.T[mask_f], a_aux[mask_aux]])
-    n_lin = _n_linear(objective, problem.n, data.lim.size, data.force_limit is not None)
-    cones = [clarabel.ZeroConeT(6), clarabel.NonnegativeConeT(n_lin)] if n_lin else [clarabel.ZeroConeT(6)]
-    cones += [clarabel.SecondOrderConeT(3)] * problem.n
-    solver = clarabel.DefaultSolver(template.P, q, A, b, cones, _clarabel_settings(opts))
+    solver = clarabel.DefaultSolver(template.P, q, A, b, template.cones, _clarabel_settings(opts))
     sol = solver.solve()
     status = str(sol.status)
     extras = {"iterations": int(sol.iterations)}
