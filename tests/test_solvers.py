@@ -9,6 +9,7 @@ import pytest
 import qpsolvers
 
 import graspopt as gp
+from graspopt.problem import tangent_bases
 from graspopt.solvers.socp import OBJECTIVES
 
 G0 = 9.81
@@ -128,6 +129,13 @@ def test_precomputed_data():
     np.testing.assert_allclose(frames @ frames.transpose(0, 2, 1), np.broadcast_to(np.eye(3), (3, 3, 3)),
                                atol=1e-12)
     np.testing.assert_allclose(np.linalg.det(frames), 1.0)
+    # The axis directions, where a branch-free basis could divide by zero.
+    axes = np.array([[0, 0, 1], [0, 0, -1], [1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1e-300, -1.0]], float)
+    t = tangent_bases(axes / np.linalg.norm(axes, axis=1, keepdims=True))
+    frames = np.concatenate([t, axes[:, None]], axis=1)
+    assert np.isfinite(frames).all()
+    np.testing.assert_allclose(frames @ frames.transpose(0, 2, 1), np.broadcast_to(np.eye(3), (6, 3, 3)),
+                               atol=1e-12)
 
 
 def test_unknown_names_list_the_valid_ones():
