@@ -1,0 +1,265 @@
+"""MuJoCo hold tests: planned grasps of a sphere and a box on the paper hand.
+
+The grasps are made the way the planner's per-candidate stage makes them (fingertip IK on the hand,
+then the force method on a :class:`graspopt.GraspProblem` with the hand's Jacobians, gravity and
+torque limits), on contact triples chosen here so that the tests do not depend on the planner's
+random search.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+
+import graspopt
+from graspopt import Contacts, GraspError
+from graspopt.planner import Grasp
+from graspopt.problem import GraspProblem
+
+pytest.importorskip("mujoco")
+
+MASS = 0.1
+MU = 0.6
+GRAVITY = np.array([0.0, 0.0, -9.81])
+
+
+def _grasp(hand, mesh, position, points, normals, method, **options):
+    """A grasp of ``mesh`` placed at ``position`` with contacts ``points``/``normals`` (object frame)."""
+    pose = np.eye(4)
+    pose[:3, 3] = position
+    P, A = np.asarray(points) + position, np.asarray(normals, dtype=float)
+    q, ok, residual = hand.solve_ik(P, A)
+    assert ok, f"IK failed, residual {residual}"
+    contacts = Contacts(P, A, MU)
+    com = np.asarray(mesh.center_mass) + position
+    weight = MASS * GRAVITY
+    wrench = np.concatenate([weight, np.cross(com, weight)])
+    solution = graspopt.solve(GraspProblem(contacts, wrench, hand=hand, q=q), method, **options)
+    assert solution.feasible, solution.reason
+    interval = graspopt.incircle_grasp(contacts).intensity_interval(wrench)
+    return Grasp(object_pose=pose, q=q, contacts=contacts, true_normals=A, forces=solution.forces,
+                 torques=solution.torques, intensity=solution.intensity,
+                 metrics={"intensity_interval": interval.as_dict()}, method=method, solution=solution)
+
+
+@pytest.fixture(scope="module")
+def hand():
+    return graspopt.load_hand("paper")
+
+
+@pytest.fixture(scope="module")
+def sphere():
+    return graspopt.load_object("sphere")
+
+
+@pytest.fixture(scope="module")
+def box():
+    return graspopt.load_object("box")
+
+
+def _sphere_contacts(radius):
+    """Three contacts 10 degrees below the equator, one in front of each finger."""
+    azimuth, elevation = np.radians([0.0, 120.0, 240.0]), math.radians(-10.0)
+    out = np.stack([np.cos(azimuth) * math.cos(elevation), np.sin(azimuth) * math.cos(elevation),
+                    np.full(3, math.sin(elevation))], axis=1)
+    return radius * out, -out
+
+
+# The box (60 x 50 x 40 mm) is pinched across its 50 mm width by fingers 2 and 3 while finger 1
+# pushes on its +x face.
+BOX_POINTS = np.array([[0.03, 0.008, 0.0], [-0.012, 0.025, 0.0], [0.0, -0.025, 0.0]])
+BOX_NORMALS = np.array([[-1.0, 0.0, 0.0], [0.0, -1.0, 0.0], [0.0, 1.0, 0.0]])
+
+
+@pytest.fixture(scope="module")
+def grasps(hand, sphere, box):
+    points, normals = _sphere_contacts(0.03)
+    sphere_at, box_at = np.array([0.0, 0.0, 0.11]), np.array([0.0, 0.0, 0.10])
+    return {
+        ("sphere", "incircle"): (sphere, _grasp(hand, sphere, sphere_at, points, normals, "incircle")),
+        ("sphere", "socp"): (sphere, _grasp(hand, sphere, sphere_at, points, normals, "socp",
+                                            objective="max_margin")),
+        ("box", "incircle"): (box, _grasp(hand, box, box_at, BOX_POINTS, BOX_NORMALS, "incircle")),
+        ("box", "socp"): (box, _grasp(hand, box, box_at, BOX_POINTS, BOX_NORMALS, "socp",
+                                      objective="max_margin")),
+    }
+
+
+@pytest.fixture(scope="module")
+def holds(hand, grasps):
+    return {key: graspopt.simulate_hold(hand, mesh, grasp, mass=MASS)
+            for key, (mesh, grasp) in grasps.items()}
+
+
+def _g_min(grasp):
+    return grasp.metrics["intensity_interval"]["lo"]
+
+
+def test_mujoco_model_matches_pinocchio(hand, sphere, grasps):
+    """MuJoCo's fingertip sites and gravity torques, from the URDF, equal the hand's (Pinocchio)."""
+    import mujoco
+
+    from graspopt import sim
+
+    _, grasp = grasps[("sphere", "incircle")]
+    pieces, _ = sim._convex_pieces(sphere, "auto")
+    com, inertia = sim._object_inertia(sphere, MASS)
+    model = sim._build(hand, pieces, MASS, com, inertia, grasp.object_pose, grasp.q, np.full(3, MU),
+                       GRAVITY, 5e-4, 0.0)
+    rng = np.random.default_rng(3)
+    for _ in range(5):
+        q = rng.uniform(hand.lower, hand.upper)
+        model.data.qpos[model.qpos_of] = q
+        model.data.qvel[:] = 0.0
+        mujoco.mj_forward(model.model, model.data)
+        assert np.allclose(model.data.site_xpos[model.tip_sites], hand.fingertip_positions(q), atol=1e-9)
+        # qfrc_bias at rest is MuJoCo's gravity torque; the URDF's inertias enter both engines.
+        assert np.allclose(model.data.qfrc_bias[model.dof_of], hand.gravity_torques(q), atol=1e-9)
+
+
+@pytest.mark.parametrize("shape", ["sphere", "box"])
+@pytest.mark.parametrize("method", ["incircle", "socp"])
+def test_planned_grasp_holds_for_two_seconds(holds, grasps, shape, method):
+    result = holds[(shape, method)]
+    assert result.held, result.reason
+    assert result.slip_mm <= 2.0 and result.rotation_deg <= graspopt.sim.HOLD_TOLERANCE_DEG
+    assert result.time_held == pytest.approx(2.0, abs=0.01)
+    assert result.in_contact.all()
+    assert result.max_penetration_mm < 1.0
+    assert result.initial_penetration == {} and result.other_contacts == {}
+    assert result.decomposition == "convex (mesh is convex)"
+    assert not result.torque_clipped or method == "socp"  # the SOCP may sit on a torque limit
+
+
+@pytest.mark.parametrize("shape", ["sphere", "box"])
+def test_simulated_forces_balance_the_weight(holds, grasps, shape):
+    """The simulator's fingertip forces hold the object up: sum f + m g = 0 and the moment too."""
+    result = holds[(shape, "incircle")]
+    _, grasp = grasps[(shape, "incircle")]
+    weight = MASS * GRAVITY
+    com = grasp.object_pose[:3, 3]
+    assert np.linalg.norm(result.contact_forces.sum(axis=0) + weight) < 0.02 * np.linalg.norm(weight)
+    moment = np.cross(result.contact_points - com, result.contact_forces).sum(axis=0)
+    assert np.linalg.norm(moment) < 0.02 * np.linalg.norm(weight) * 0.03  # 2 % of the weight x 30 mm
+
+
+@pytest.mark.parametrize("shape", ["sphere", "box"])
+@pytest.mark.parametrize("method", ["incircle", "socp"])
+def test_simulated_contact_forces_match_the_plan(holds, grasps, shape, method):
+    """mj_contactForce, rotated to the hand frame, agrees with the planned forces within 5 %."""
+    result = holds[(shape, method)]
+    _, grasp = grasps[(shape, method)]
+    scale = np.linalg.norm(grasp.forces, axis=1).max()
+    error = np.linalg.norm(result.contact_forces - grasp.forces, axis=1).max()
+    assert error <= 0.05 * scale, (error, scale)
+    # The contacts stay within 1.5 mm of where they were planned (the box turns by half a degree).
+    assert np.linalg.norm(result.contact_points - grasp.contacts.points, axis=1).max() < 1.5e-3
+
+
+@pytest.mark.parametrize("shape", ["sphere", "box"])
+def test_grasp_below_the_friction_minimum_drops(hand, grasps, shape):
+    """Driven at 0.3 g_min the same grasp drops; at 1.5 g_min it holds."""
+    mesh, grasp = grasps[(shape, "incircle")]
+    g_min = _g_min(grasp)
+    assert g_min > 0
+    weak = graspopt.simulate_hold(hand, mesh, grasp, mass=MASS, intensity=0.3 * g_min)
+    assert not weak.held and weak.slip_mm > 10.0, weak.reason
+    firm = graspopt.simulate_hold(hand, mesh, grasp, mass=MASS, intensity=1.5 * g_min)
+    assert firm.held, firm.reason
+
+
+# Where the simulated object starts to slip, as a fraction of the predicted g_min: the sphere's
+# forces have no room to redistribute, so its threshold is g_min within 10 %. The box's pinch can
+# turn by a degree and move its contacts by a millimetre into a new equilibrium that is inside the
+# cones, so it holds down to about 0.6 g_min: the prediction is conservative there, never optimistic.
+THRESHOLD_BOUNDS = {"sphere": (0.9, 1.1), "box": (0.45, 1.1)}
+
+
+@pytest.mark.parametrize("shape", ["sphere", "box"])
+def test_slip_threshold_is_near_g_min(hand, grasps, shape):
+    mesh, grasp = grasps[(shape, "incircle")]
+    g_min = _g_min(grasp)
+    lo, hi = 0.3, 1.5  # fractions of g_min: drops at lo, holds at hi (the test above)
+    for _ in range(5):
+        mid = 0.5 * (lo + hi)
+        if graspopt.simulate_hold(hand, mesh, grasp, mass=MASS, intensity=mid * g_min).held:
+            hi = mid
+        else:
+            lo = mid
+    low, high = THRESHOLD_BOUNDS[shape]
+    assert low <= lo and hi <= high, (lo, hi)
+
+
+def test_intensity_redrive_reproduces_the_planned_torques(hand, sphere, grasps):
+    """intensity=grasp.intensity rebuilds the incircle plan's torques from hand.joint_torques."""
+    _, grasp = grasps[("sphere", "incircle")]
+    result = graspopt.simulate_hold(hand, sphere, grasp, mass=MASS, intensity=grasp.intensity, duration=0.01,
+                                    settle=0.0)
+    assert np.allclose(result.torques, grasp.torques, atol=1e-9)
+    assert result.intensity == grasp.intensity
+
+
+def test_infeasible_grasp_is_refused(hand, sphere, grasps):
+    _, grasp = grasps[("sphere", "incircle")]
+    problem = grasp.solution.problem
+    # mu = 0.01 makes every friction cone too narrow for the weight.
+    tight = GraspProblem(Contacts(grasp.contacts.points, grasp.contacts.normals, 0.01), problem.wrench,
+                         hand=hand, q=grasp.q)
+    infeasible = graspopt.solve(tight, "incircle")
+    assert not infeasible.feasible
+    with pytest.raises(GraspError, match="infeasible"):
+        graspopt.simulate_hold(hand, sphere, dataclasses.replace(grasp, solution=infeasible), mass=MASS)
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "match"),
+    [
+        ({"gravity_direction": (0, 0, 0)}, "gravity_direction"),
+        ({"mass": -1.0}, "mass"),
+        ({"duration": float("nan")}, "duration"),
+        ({"decomposition": "vhacd"}, "decomposition"),
+        ({"mu": [0.5, 0.5]}, "mu"),
+    ],
+)
+def test_bad_arguments_raise(hand, sphere, grasps, kwargs, match):
+    _, grasp = grasps[("sphere", "incircle")]
+    with pytest.raises(GraspError, match=match):
+        graspopt.simulate_hold(hand, sphere, grasp, **{"mass": MASS, **kwargs})
+
+
+def test_bad_grasp_fields_raise(hand, sphere, grasps):
+    _, grasp = grasps[("sphere", "incircle")]
+    with pytest.raises(GraspError, match=r"grasp\.q"):
+        graspopt.simulate_hold(hand, sphere, dataclasses.replace(grasp, q=grasp.q[:5]))
+
+
+def test_hand_links_inside_the_object_are_reported(hand, sphere, grasps):
+    """A posture whose links start inside the object is reported, not silently simulated."""
+    _, grasp = grasps[("sphere", "incircle")]
+    shifted = grasp.object_pose.copy()
+    shifted[0, 3] += 0.005  # 5 mm towards finger 1: its tip starts 5 mm deep
+    result = graspopt.simulate_hold(hand, sphere, dataclasses.replace(grasp, object_pose=shifted), mass=MASS,
+                                    duration=0.05)
+    assert result.initial_penetration["finger1_tip"] == pytest.approx(5.0, abs=0.3)
+    assert "starts inside the object" in result.reason
+
+
+def test_non_convex_mesh_is_decomposed():
+    pytest.importorskip("coacd")
+    import trimesh
+
+    from graspopt import sim
+
+    # An L-shaped prism, 60 x 60 mm with 20 mm arms: its hull would fill the notch.
+    outline = np.array([(0, 0), (0.06, 0), (0.06, 0.02), (0.02, 0.02), (0.02, 0.06), (0, 0.06)])
+    ell = trimesh.creation.extrude_triangulation(outline, [[0, 1, 2], [0, 2, 3], [0, 3, 5], [3, 4, 5]], 0.02)
+    assert ell.is_watertight and not ell.is_convex
+    pieces, label = sim._convex_pieces(ell, "auto")
+    assert label == f"coacd: {len(pieces)} pieces" and len(pieces) >= 2
+    covered = sum(trimesh.Trimesh(v, f).convex_hull.volume for v, f in pieces)
+    assert covered < 0.5 * (ell.convex_hull.volume + ell.volume)  # the notch stays open
+    hull, hull_label = sim._convex_pieces(ell, "hull")
+    assert len(hull) == 1 and hull_label == "convex hull (requested)"
