@@ -10,6 +10,7 @@ rows include building the sparse cone matrices; ``"+ GraspProblem"`` also poses 
 from __future__ import annotations
 
 import argparse
+import os
 import warnings
 
 import numpy as np
@@ -77,7 +78,8 @@ def main(argv=None) -> int:
     args = parser.parse_args(argv)
     make = random_problem() if args.random else paper_hand_problem()
     problem = make()
-    print(f"# {'random 9-dof Jacobians' if args.random else 'paper hand, neutral q'}: {problem!r}")
+    print(f"# {'random 9-dof Jacobians' if args.random else 'paper hand, neutral q'}: {problem!r}; "
+          f"load average {os.getloadavg()[0]:.2f} on {os.cpu_count()} cores")
     for objective in OBJECTIVES:
         opts = {"objective": objective}
         check = gp.solve(problem, "socp", **opts)
