@@ -1,0 +1,29 @@
+"""3-D vision in the hand: a simulated cross-laser range finder and camera, aiming, posture estimation.
+
+See :mod:`graspopt.vision.cross` for the sensor model and the paper's range/normal algorithm,
+:mod:`graspopt.vision.aiming` for pointing the sensing fingers and :mod:`graspopt.vision.posture`
+for estimating a grasped object's pose from measurements.
+"""
+
+from .aiming import aim_sensors, point_finger
+from .camera import Camera, look_at, rig_poses
+from .cross import REASONS, CrossMeasurement, RayCaster, measure_cross, measure_with_hand
+from .posture import PoseEstimate, estimate_pose, measurements_to_arrays, pose_error, ring_scan
+
+__all__ = [
+    "REASONS",
+    "Camera",
+    "CrossMeasurement",
+    "PoseEstimate",
+    "RayCaster",
+    "aim_sensors",
+    "estimate_pose",
+    "look_at",
+    "measure_cross",
+    "measure_with_hand",
+    "measurements_to_arrays",
+    "point_finger",
+    "pose_error",
+    "rig_poses",
+    "ring_scan",
+]

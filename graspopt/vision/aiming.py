@@ -1,0 +1,276 @@
+"""Aiming the sensing fingers: the laser's cross centre on a target point, seen by the camera.
+
+Each sensing finger has two joints (a ring-gear rotation about the palm axis and a bend), so it can
+point its frame's ``+z`` axis through a target ``p``: two conditions for two unknowns. With the
+frame at ``o(theta)`` with axis ``z(theta)``, the residual is the part of ``d = p - o`` off the axis,
+
+.. math::  e(\\theta) = (I - z z^T) d, \\qquad
+           \\frac{\\partial e}{\\partial \\theta_j} = -(I - z z^T) \\frac{\\partial o}{\\partial \\theta_j}
+           - \\dot z_j (z \\cdot d) - z (\\dot z_j \\cdot d), \\quad \\dot z_j = \\omega_j \\times z,
+
+with ``(v_j, omega_j)`` the columns of the world-aligned frame Jacobian; bounded least squares
+(``scipy.optimize.least_squares``, trust-region reflective, within the joint limits) from several
+starts finds the solutions with ``e = 0`` and ``z . d > 0``. The laser aims its beam, the eyed finger
+its optical axis (the target then sits at the principal point).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..errors import GraspError
+from .camera import Camera
+from .cross import RayCaster, measure_cross, sensor_frames
+
+
+def _axis_residual(hand, q, frame, dofs, target):
+    T = hand.frame_pose(q, frame)
+    o, z = T[:3, 3], T[:3, 2]
+    d = target - o
+    e = d - z * (z @ d)
+    J = hand.frame_jacobian(q, frame)[:, dofs]
+    dz = np.cross(J[3:].T, z).T  # (3, k): omega_j x z
+    P = np.eye(3) - np.outer(z, z)
+    de = -P @ J[:3] - dz * (z @ d) - np.outer(z, d @ dz)
+    return e, de, z @ d
+
+
+def point_finger(hand, q0, finger: str, target, n_starts: int = 6, tol: float = 1e-7):
+    """Joint solutions that point a sensing finger's frame ``+z`` axis through ``target``.
+
+    Parameters
+    ----------
+    hand : graspopt.Hand
+    q0 : (nq,) float
+        Configuration whose other joints stay fixed.
+    finger : str
+        ``"laser"`` or ``"eye"`` (a key of ``hand.sensors``).
+    target : (3,) float
+        Point in the hand frame.
+    n_starts : int
+        Ring-gear starting angles spread over the joint range (two bend starts each).
+    tol : float
+        Largest accepted miss distance of the axis, metres.
+
+    Returns
+    -------
+    list of (nq,) float
+        Distinct solutions within the joint limits, best first (the target in front of the frame).
+    float
+        The smallest miss distance reached (metres), for the failure message.
+    """
+    from scipy.optimize import least_squares
+
+    spec = hand.sensors[finger]
+    dofs = np.asarray(hand.finger_dofs(finger))
+    if hand.nq != hand.nv:
+        raise GraspError("aiming needs a hand whose configuration is its joint angles (nq == nv)")
+    lo, hi = np.asarray(hand.lower)[dofs], np.asarray(hand.upper)[dofs]
+    # A joint with a full turn of range (a ring gear) is solved unbounded and wrapped back, so a
+    # solution at +-pi is not lost at the bound.
+    full_turn = hi - lo >= 2 * np.pi - 1e-9
+    lo_solve, hi_solve = np.where(full_turn, -np.inf, lo), np.where(full_turn, np.inf, hi)
+    target = np.asarray(target, dtype=float)
+    q = np.array(q0, dtype=float)
+
+    def with_joints(theta):
+        qq = q.copy()
+        qq[dofs] = theta
+        return qq
+
+    def fun(theta):
+        return _axis_residual(hand, with_joints(theta), spec.tip_frame, dofs, target)[0]
+
+    def jac(theta):
+        return _axis_residual(hand, with_joints(theta), spec.tip_frame, dofs, target)[1]
+
+    starts = [np.clip(q[dofs], lo, hi)]
+    span = np.where(np.isfinite(hi - lo), hi - lo, 2 * np.pi)
+    for ring in np.linspace(0.0, 1.0, n_starts, endpoint=False):
+        for bend in (0.25, 0.6):
+            starts.append(lo + np.array([ring + 0.5 / n_starts, bend] + [0.5] * (len(dofs) - 2)) * span)
+    solutions, best = [], np.inf
+    for start in starts:
+        sol = least_squares(
+            fun, np.clip(start, lo, hi), jac=jac, bounds=(lo_solve, hi_solve), xtol=1e-12, ftol=1e-12
+        )
+        miss = float(np.linalg.norm(sol.fun))
+        theta = np.where(full_turn, lo + np.mod(sol.x - lo, 2 * np.pi), sol.x)
+        qq = with_joints(theta)
+        in_front = _axis_residual(hand, qq, spec.tip_frame, dofs, target)[2] > 0
+        if in_front:
+            best = min(best, miss)
+        if miss <= tol and in_front and not any(_same_angles(theta, s[dofs], full_turn) for s in solutions):
+            solutions.append(qq)
+    return solutions, best
+
+
+def _same_angles(a, b, full_turn, atol=1e-4) -> bool:
+    diff = np.where(full_turn, np.angle(np.exp(1j * (a - b))), a - b)
+    return bool(np.all(np.abs(diff) <= atol))
+
+
+def aim_sensors(
+    hand,
+    target,
+    mesh=None,
+    q0=None,
+    *,
+    camera: Camera | None = None,
+    margin_px: float = 20.0,
+    grazing_deg: float = 75.0,
+    min_triangulation_deg: float = 10.0,
+    eye_grid: tuple[int, int] = (72, 19),
+    max_checks: int = 12,
+):
+    """Aim the laser's cross centre at ``target`` with the camera seeing it.
+
+    The laser finger solves ``e(theta) = 0`` exactly (module docstring). The eyed finger needs only
+    to see the target: pointing its optical axis at it too would, on a hand whose sensing fingers
+    share one geometry, put the camera in one of the laser's light planes (no triangulation), so
+    its two joints are chosen on a grid over their limits (refined by the exact pointing solutions)
+    for the largest angle between the line of sight and both light planes, with the target inside
+    the image.
+
+    Parameters
+    ----------
+    hand : graspopt.Hand
+        A hand with ``"laser"`` and ``"eye"`` sensing fingers.
+    target : (3,) float
+        The point to measure, hand frame (on the object surface when ``mesh`` is given).
+    mesh : trimesh.Trimesh, optional
+        The object in the hand frame. When given, the laser beam and the camera's line of sight
+        must reach ``target`` unobstructed, neither may graze the surface, and a noise-free
+        :func:`measure_cross` at the solution must be valid.
+    q0 : (nq,) float, optional
+        Configuration for the other joints (and the first start); ``hand.neutral()`` by default.
+    camera : Camera, optional
+        Intrinsics; :meth:`Camera.default` when omitted.
+    margin_px : float
+        The target must be this far inside the image border.
+    grazing_deg : float
+        Largest angle between the surface normal and the beam or the line of sight.
+    min_triangulation_deg : float
+        Smallest angle between the camera's line of sight and either light plane.
+    eye_grid : (int, int)
+        Grid of the eyed finger's (ring, bend) joint values searched.
+    max_checks : int
+        Best-scoring camera postures checked against the mesh per laser solution.
+
+    Returns
+    -------
+    q : (nq,) float
+        The aimed configuration (``q0`` with the sensing fingers' joints changed); ``q0`` on failure.
+    ok : bool
+    reason : str
+        ``""`` on success, else why not (``unreachable``, ``outside_image``, ``no_baseline``,
+        ``occluded``, ``grazing`` or the failed measurement's reason).
+    """
+    camera = Camera.default() if camera is None else camera
+    target = np.asarray(target, dtype=float)
+    if target.shape != (3,) or not np.all(np.isfinite(target)):
+        raise GraspError(f"target must be a finite (3,) point, got {np.shape(target)}")
+    q0 = hand.neutral() if q0 is None else hand.check_q(q0)
+    laser_frame, camera_frame = sensor_frames(hand)
+
+    lasers, miss = point_finger(hand, q0, "laser", target)
+    if not lasers:
+        detail = f"closest miss {miss * 1e3:.2f} mm" if np.isfinite(miss) else "it is always behind the laser"
+        return q0, False, f"unreachable: the laser cannot point at the target within its limits ({detail})"
+    eye_dofs = np.asarray(hand.finger_dofs("eye"))
+    eye_q = _eye_candidates(hand, q0, eye_dofs, eye_grid)
+    eye_q.extend(point_finger(hand, q0, "eye", target)[0])
+    eye_poses = [hand.frame_pose(q, camera_frame) for q in eye_q]
+    caster = RayCaster(mesh) if mesh is not None else None
+    normal = None
+    if mesh is not None:
+        _, _, face = mesh.nearest.on_surface(target[None])
+        normal = -np.asarray(mesh.face_normals)[face[0]]  # inward
+    cos_grazing = np.cos(np.radians(grazing_deg))
+    # The failure reported is the one that got furthest: (stage, reason), highest stage wins.
+    failure = (0, "occluded: the laser reaches the target only through the object or grazing it")
+    for q_laser in lasers:
+        T_L = hand.frame_pose(q_laser, laser_frame)
+        beam = target - T_L[:3, 3]
+        if normal is not None and beam @ normal < cos_grazing * np.linalg.norm(beam):
+            continue
+        failure = max(failure, (1, "occluded: no eyed-finger posture faces the lit side of the surface"))
+        scored = []
+        for k, T_C in enumerate(eye_poses):
+            sight = target - T_C[:3, 3]
+            if normal is not None and sight @ normal < cos_grazing * np.linalg.norm(sight):
+                continue  # the camera is behind the surface (or grazing it)
+            score, why = _view_score(T_L, T_C, target, camera, margin_px, min_triangulation_deg)
+            if why:
+                failure = max(failure, (3 if why.startswith("no_baseline") else 2, why))
+            else:
+                scored.append((-score, k))
+        for _, k in sorted(scored)[:max_checks]:
+            T_C = eye_poses[k]
+            why = "" if caster is None else _check_mesh_views(T_L, T_C, target, grazing_deg, normal, caster)
+            stage = 4
+            if not why and mesh is not None:
+                why, stage = measure_cross(mesh, T_L, T_C, camera=camera, grazing_deg=grazing_deg).reason, 5
+            if not why:
+                q = q_laser.copy()
+                q[eye_dofs] = eye_q[k][eye_dofs]
+                return q, True, ""
+            failure = max(failure, (stage, why))
+    return q0, False, failure[1]
+
+
+def _eye_candidates(hand, q0, eye_dofs, grid):
+    lo, hi = np.asarray(hand.lower)[eye_dofs], np.asarray(hand.upper)[eye_dofs]
+    lo = np.where(np.isfinite(lo), lo, -np.pi)
+    hi = np.where(np.isfinite(hi), hi, np.pi)
+    rings = np.linspace(lo[0], hi[0], grid[0], endpoint=hi[0] - lo[0] < 2 * np.pi - 1e-9)
+    bends = np.linspace(lo[1], hi[1], grid[1])
+    out = []
+    for ring in rings:
+        for bend in bends:
+            q = q0.copy()
+            q[eye_dofs[:2]] = ring, bend
+            out.append(q)
+    return out
+
+
+def _view_score(T_L, T_C, target, camera, margin_px, min_triangulation_deg):
+    """(score, why): how well the camera at ``T_C`` triangulates the laser's cross at ``target``.
+
+    The score is the smaller angle (radians) between the line of sight and the two light planes,
+    less a small penalty for the target's distance from the image centre; ``why`` is non-empty
+    when the target is outside the image (with the margin) or within ``min_triangulation_deg`` of
+    a light plane.
+    """
+    sight = target - T_C[:3, 3]
+    px, depth = camera.project((sight @ T_C[:3, :3])[None])
+    if depth[0] <= 0 or not camera.in_image(px, margin_px)[0]:
+        return 0.0, f"outside_image: the target is not inside the image with a {margin_px} px margin"
+    sight_unit = sight / np.linalg.norm(sight)
+    angle = float(np.arcsin(min(abs(sight_unit @ T_L[:3, 1]), abs(sight_unit @ T_L[:3, 0]))))
+    if angle < np.radians(min_triangulation_deg):
+        return 0.0, (
+            f"no_baseline: the camera sees the target within {min_triangulation_deg} deg of a light plane"
+        )
+    offset = np.hypot((px[0, 0] - camera.cx) / camera.width, (px[0, 1] - camera.cy) / camera.height)
+    return angle - 0.1 * offset, ""
+
+
+def _check_mesh_views(T_L, T_C, target, grazing_deg, normal, caster):
+    """Why the beam or the line of sight cannot reach ``target`` on the mesh (``""`` when both can)."""
+    o, c = T_L[:3, 3], T_C[:3, 3]
+    tol = 1e-4
+    beam = (target - o) / np.linalg.norm(target - o)
+    sight = (target - c) / np.linalg.norm(target - c)
+    _, d_beam = caster.first_hits(o[None], beam[None])
+    if d_beam[0] < np.linalg.norm(target - o) - tol:
+        return "occluded: the laser beam meets the object before the target"
+    _, d_sight = caster.first_hits(c[None], sight[None])
+    if d_sight[0] < np.linalg.norm(target - c) - tol:
+        return "occluded: the camera's line of sight meets the object before the target"
+    limit = np.cos(np.radians(grazing_deg))
+    if beam @ normal < limit:
+        return f"grazing: the beam meets the surface more than {grazing_deg} deg from its normal"
+    if sight @ normal < limit:
+        return f"grazing: the camera sees the surface more than {grazing_deg} deg from its normal"
+    return ""

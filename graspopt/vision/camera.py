@@ -1,0 +1,184 @@
+"""Pinhole camera with OpenCV axes, and rigid-transform helpers shared by the vision modules.
+
+Camera frame (OpenCV): ``x`` to the right of the image, ``y`` down, ``z`` the optical axis, forward.
+A point ``p_c = (x, y, z)`` in the camera frame with ``z > 0`` projects to the pixel
+
+.. math::  u = f_x x / z + c_x, \\qquad v = f_y y / z + c_y,
+
+with pixel centres at integer coordinates, so the image spans ``-0.5 <= u < width - 0.5``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..errors import GraspError
+
+
+def as_pose(pose, field: str = "pose") -> np.ndarray:
+    """Validate a rigid transform: (4, 4) finite, orthonormal rotation with det +1, last row 0 0 0 1."""
+    T = np.asarray(pose, dtype=float)
+    if T.shape != (4, 4) or not np.all(np.isfinite(T)):
+        raise GraspError(f"{field} must be a finite (4, 4) transform, got shape {T.shape}")
+    R = T[:3, :3]
+    orthonormal = np.abs(R.T @ R - np.eye(3)).max() < 1e-6 and np.linalg.det(R) > 0
+    if not orthonormal or np.abs(T[3] - [0.0, 0.0, 0.0, 1.0]).max() > 1e-12:
+        raise GraspError(f"{field} is not a rigid transform (rotation not orthonormal or bad last row)")
+    return T
+
+
+def look_at(eye, target, up=(0.0, 0.0, 1.0)) -> np.ndarray:
+    """Pose (4, 4) at ``eye`` whose +z axis points at ``target``, x axis horizontal w.r.t. ``up``.
+
+    With OpenCV camera axes the image ``y`` (down) is then as close to ``-up`` as possible.
+    """
+    eye = np.asarray(eye, dtype=float)
+    z = np.asarray(target, dtype=float) - eye
+    dist = np.linalg.norm(z)
+    if dist == 0.0:
+        raise GraspError("look_at: eye and target coincide")
+    z = z / dist
+    up = np.asarray(up, dtype=float)
+    x = np.cross(z, up)
+    if np.linalg.norm(x) < 1e-9:  # looking along up: any perpendicular x will do
+        x = np.cross(z, [1.0, 0.0, 0.0] if abs(z[0]) < 0.9 else [0.0, 1.0, 0.0])
+    x = -x / np.linalg.norm(x)
+    y = np.cross(z, x)
+    T = np.eye(4)
+    T[:3, 0], T[:3, 1], T[:3, 2], T[:3, 3] = x, y, z, eye
+    return T
+
+
+@dataclass(frozen=True)
+class Camera:
+    """Pinhole camera intrinsics (no distortion), OpenCV axes.
+
+    Parameters
+    ----------
+    fx, fy : float
+        Focal lengths in pixels.
+    cx, cy : float
+        Principal point in pixels.
+    width, height : int
+        Image size in pixels.
+
+    The defaults describe a micro-camera: 640 x 480 pixels, ``fx = fy = 500`` px (a 65 x 51 degree
+    field of view), principal point at the image centre.
+    """
+
+    fx: float = 500.0
+    fy: float = 500.0
+    cx: float = 319.5
+    cy: float = 239.5
+    width: int = 640
+    height: int = 480
+
+    def __post_init__(self):
+        for field in ("fx", "fy", "cx", "cy"):
+            if not np.isfinite(getattr(self, field)):
+                raise GraspError(f"Camera.{field} must be finite, got {getattr(self, field)!r}")
+        for field in ("fx", "fy", "width", "height"):
+            if getattr(self, field) <= 0:
+                raise GraspError(f"Camera.{field} must be positive, got {getattr(self, field)!r}")
+
+    @classmethod
+    def default(cls) -> Camera:
+        """The default micro-camera (640 x 480, f = 500 px)."""
+        return cls()
+
+    @property
+    def K(self) -> np.ndarray:
+        """(3, 3) intrinsic matrix."""
+        return np.array([[self.fx, 0.0, self.cx], [0.0, self.fy, self.cy], [0.0, 0.0, 1.0]])
+
+    def project(self, points_cam) -> tuple[np.ndarray, np.ndarray]:
+        """Project camera-frame points to pixels.
+
+        Parameters
+        ----------
+        points_cam : (n, 3) float
+            Points in the camera frame.
+
+        Returns
+        -------
+        pixels : (n, 2) float
+            ``(u, v)``; NaN for points with ``z <= 0`` (behind the camera).
+        depth : (n,) float
+            ``z`` of each point.
+        """
+        p = np.atleast_2d(np.asarray(points_cam, dtype=float))
+        z = p[:, 2]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            u = np.where(z > 0, self.fx * p[:, 0] / z + self.cx, np.nan)
+            v = np.where(z > 0, self.fy * p[:, 1] / z + self.cy, np.nan)
+        return np.column_stack([u, v]), z
+
+    def back_project(self, pixels, depth=None) -> np.ndarray:
+        """Rays (or points) through pixels, in the camera frame.
+
+        Parameters
+        ----------
+        pixels : (n, 2) float
+        depth : (n,) float, optional
+            Camera-frame ``z`` of each point.
+
+        Returns
+        -------
+        (n, 3) float
+            Without ``depth``, the ray directions ``((u - c_x)/f_x, (v - c_y)/f_y, 1)`` (``z = 1``, not
+            unit); with it, the points at that depth.
+        """
+        px = np.atleast_2d(np.asarray(pixels, dtype=float))
+        rays = np.column_stack(
+            [(px[:, 0] - self.cx) / self.fx, (px[:, 1] - self.cy) / self.fy, np.ones(len(px))]
+        )
+        if depth is None:
+            return rays
+        return rays * np.asarray(depth, dtype=float).reshape(-1, 1)
+
+    def in_image(self, pixels, margin: float = 0.0) -> np.ndarray:
+        """(n,) bool: pixel inside the image, at least ``margin`` pixels from its border."""
+        px = np.atleast_2d(np.asarray(pixels, dtype=float))
+        with np.errstate(invalid="ignore"):
+            return (
+                (px[:, 0] >= -0.5 + margin)
+                & (px[:, 0] <= self.width - 0.5 - margin)
+                & (px[:, 1] >= -0.5 + margin)
+                & (px[:, 1] <= self.height - 0.5 - margin)
+            )
+
+
+def rig_poses(target, direction, distance: float, baseline: float, roll: float = 0.0):
+    """Laser and camera poses of a free-standing cross-laser rig aimed at ``target``.
+
+    The laser sits at ``target - distance * direction`` with its beam along ``direction``, rolled by
+    ``roll`` (radians) about the beam; the camera sits ``baseline`` metres away along the diagonal
+    ``(x_L + y_L)/sqrt(2)`` (45 degrees from both light planes, so both stripes triangulate equally)
+    and looks at the target.
+
+    Parameters
+    ----------
+    target : (3,) float
+    direction : (3,) float
+        Beam direction (normalised here).
+    distance, baseline : float
+        Laser-to-target range and laser-to-camera baseline, metres.
+    roll : float
+
+    Returns
+    -------
+    laser_pose, camera_pose : (4, 4) float
+    """
+    target = np.asarray(target, dtype=float)
+    direction = np.asarray(direction, dtype=float)
+    norm = np.linalg.norm(direction)
+    if norm == 0 or not np.isfinite(norm) or not distance > 0 or not baseline > 0:
+        raise GraspError("rig_poses: direction must be non-zero, distance and baseline positive")
+    origin = target - distance * direction / norm
+    laser = look_at(origin, target)
+    c, s = np.cos(roll), np.sin(roll)
+    laser[:3, :2] = laser[:3, :2] @ np.array([[c, -s], [s, c]])
+    diagonal = (laser[:3, 0] + laser[:3, 1]) / np.sqrt(2.0)
+    return laser, look_at(origin + baseline * diagonal, target)

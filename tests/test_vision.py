@@ -1,0 +1,459 @@
+"""Cross-laser sensor: accuracy against analytic truth, invalid cases, noise model, posture, aiming."""
+
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+import pytest
+import trimesh
+
+from graspopt import GraspError, aim_sensors, estimate_pose, load_object, measure_cross, measure_with_hand
+from graspopt.objects import true_normal
+from graspopt.vision import (
+    Camera,
+    RayCaster,
+    look_at,
+    measurements_to_arrays,
+    pose_error,
+    rig_poses,
+    ring_scan,
+)
+
+pytest.importorskip("pybullet_data")
+
+
+def angle_deg(a, b):
+    return float(np.degrees(np.arccos(np.clip(np.dot(a, b), -1.0, 1.0))))
+
+
+def oblique_beam(outward, incidence, rng):
+    """Unit beam direction hitting a surface of outward normal ``outward`` at ``incidence`` rad."""
+    side = np.cross(outward, rng.normal(size=3))
+    side /= np.linalg.norm(side)
+    return -np.cos(incidence) * outward + np.sin(incidence) * side
+
+
+def ray_sphere(origin, direction, radius):
+    """First intersection distance of a ray with the analytic sphere |x| = radius."""
+    b = origin @ direction
+    return -b - np.sqrt(b * b - (origin @ origin - radius**2))
+
+
+# ------------------------------------------------------------------------------------- camera
+
+
+def test_camera_projection_round_trip_and_image_bounds():
+    cam = Camera.default()
+    assert (cam.width, cam.height, cam.fx) == (640, 480, 500.0)
+    rng = np.random.default_rng(0)
+    pts = np.column_stack([rng.uniform(-0.05, 0.05, (20, 2)), rng.uniform(0.05, 0.2, 20)])
+    px, depth = cam.project(pts)
+    np.testing.assert_allclose(cam.back_project(px, depth), pts, atol=1e-15)
+    # K [x/z, y/z, 1] is the pixel: the same projection written with the intrinsic matrix.
+    homogeneous = (cam.K @ pts.T).T
+    np.testing.assert_allclose(px, homogeneous[:, :2] / homogeneous[:, 2:], rtol=1e-12)
+    assert np.isnan(cam.project([[0.0, 0.0, -1.0]])[0]).all()
+    assert cam.in_image([[cam.cx, cam.cy]], margin=200)[0]
+    assert not cam.in_image([[-1.0, 10.0], [10.0, 480.0]]).any()
+    with pytest.raises(GraspError, match="fx"):
+        Camera(fx=-1.0)
+
+
+def test_look_at_and_rig_poses():
+    target = np.array([0.01, 0.02, 0.03])
+    laser, cam = rig_poses(target, [1.0, 0.2, -0.1], 0.1, 0.05, roll=0.4)
+    for T in (laser, cam):
+        np.testing.assert_allclose(T[:3, :3].T @ T[:3, :3], np.eye(3), atol=1e-12)
+        assert np.linalg.det(T[:3, :3]) > 0
+        towards = (target - T[:3, 3]) / np.linalg.norm(target - T[:3, 3])
+        np.testing.assert_allclose(T[:3, 2], towards, atol=1e-12)
+    assert np.linalg.norm(target - laser[:3, 3]) == pytest.approx(0.1)
+    assert np.linalg.norm(cam[:3, 3] - laser[:3, 3]) == pytest.approx(0.05)
+    # The camera is 45 degrees from both light planes: equal components along x_L and y_L.
+    offset = cam[:3, 3] - laser[:3, 3]
+    assert offset @ laser[:3, 0] == pytest.approx(offset @ laser[:3, 1])
+    with pytest.raises(GraspError):
+        look_at([0, 0, 0], [0, 0, 0])
+
+
+# ------------------------------------------------------------------ noise-free accuracy
+
+
+@pytest.mark.parametrize("distance", [0.05, 0.1, 0.15])
+def test_sphere_noise_free_accuracy_against_analytic_sphere(distance):
+    radius = 0.03
+    mesh = load_object("sphere", radius=radius, subdivisions=5)
+    rng = np.random.default_rng(int(distance * 1000))
+    valid = 0
+    for _ in range(8):
+        outward = rng.normal(size=3)
+        outward /= np.linalg.norm(outward)
+        beam = oblique_beam(outward, rng.uniform(0.0, np.radians(45)), rng)
+        laser, cam = rig_poses(radius * outward, beam, distance, 0.05, roll=rng.uniform(0, np.pi))
+        meas = measure_cross(mesh, laser, cam)
+        if not meas.valid:
+            assert meas.reason.startswith("grazing")  # the camera side of a sphere can be grazing
+            continue
+        valid += 1
+        true_range = ray_sphere(laser[:3, 3], laser[:3, 2], radius)
+        true_point = laser[:3, 3] + true_range * laser[:3, 2]
+        assert abs(meas.range - true_range) <= 0.05e-3
+        assert np.linalg.norm(meas.point - true_point) <= 0.05e-3
+        assert angle_deg(meas.normal, -true_point / radius) <= 0.2
+        assert meas.normal @ laser[:3, 2] > 0  # into the object, along the beam's side
+    assert valid >= 6
+
+
+def test_cylinder_noise_free_accuracy_against_analytic_cylinder():
+    radius = 0.03
+    mesh = load_object("cylinder", radius=radius, height=0.07, sections=512)
+    rng = np.random.default_rng(7)
+    valid = 0
+    for _ in range(16):
+        theta, z = rng.uniform(0, 2 * np.pi), rng.uniform(-0.02, 0.02)
+        outward = np.array([np.cos(theta), np.sin(theta), 0.0])
+        target = np.array([radius * np.cos(theta), radius * np.sin(theta), z])
+        beam = oblique_beam(outward, rng.uniform(0.0, np.radians(40)), rng)
+        laser, cam = rig_poses(target, beam, rng.uniform(0.05, 0.15), 0.05, roll=rng.uniform(0, np.pi))
+        meas = measure_cross(mesh, laser, cam)
+        if not meas.valid:
+            continue
+        valid += 1
+        # Analytic ray-cylinder intersection (the side): |(o + t d)_xy| = radius.
+        o, d = laser[:3, 3], laser[:3, 2]
+        a, b, c = d[:2] @ d[:2], o[:2] @ d[:2], o[:2] @ o[:2] - radius**2
+        true_range = (-b - np.sqrt(b * b - a * c)) / a
+        true_point = o + true_range * d
+        assert abs(meas.range - true_range) <= 0.05e-3
+        assert np.linalg.norm(meas.point - true_point) <= 0.05e-3
+        radial = true_point * [1, 1, 0] / radius
+        assert angle_deg(meas.normal, -radial) <= 0.2
+        np.testing.assert_allclose(true_normal(mesh, true_point), -radial, atol=1e-12)
+    assert valid >= 12
+
+
+def test_box_face_noise_free_is_exact():
+    box = load_object("box")
+    rng = np.random.default_rng(2)
+    for _ in range(6):
+        target = np.array([0.03, rng.uniform(-0.015, 0.015), rng.uniform(-0.01, 0.01)])
+        beam = oblique_beam(np.array([1.0, 0, 0]), rng.uniform(0, np.radians(50)), rng)
+        laser, cam = rig_poses(target, beam, rng.uniform(0.05, 0.15), 0.06, roll=rng.uniform(0, np.pi))
+        meas = measure_cross(box, laser, cam)
+        assert meas.valid, meas.reason
+        np.testing.assert_allclose(meas.point, target, atol=1e-8)
+        np.testing.assert_allclose(meas.normal, [-1.0, 0.0, 0.0], atol=1e-8)
+        assert meas.incidence == pytest.approx(np.arccos(-beam[0]), abs=1e-7)
+        assert meas.rms < 1e-7
+
+
+# ------------------------------------------------------------------------ invalid results
+
+
+def _assert_invalid(meas, prefix):
+    assert not meas.valid
+    assert meas.reason.startswith(prefix + ":"), meas.reason
+    assert np.isnan(meas.point).all() and np.isnan(meas.normal).all() and np.isnan(meas.range)
+
+
+def test_missed_outside_image_and_no_baseline():
+    box = load_object("box")
+    laser, cam = rig_poses([0.03, 0.2, 0.0], [-1, 0, 0], 0.1, 0.05)
+    _assert_invalid(measure_cross(box, laser, cam), "missed")
+    laser, cam = rig_poses([0.03, 0.0, 0.0], [-1, 0, 0], 0.1, 0.05)
+    away = look_at(cam[:3, 3], cam[:3, 3] + [0.0, 1.0, 0.0])
+    _assert_invalid(measure_cross(box, laser, away), "outside_image")
+    # A camera in the x-z light plane sees that stripe edge-on.
+    in_plane = look_at(laser[:3, 3] + 0.05 * laser[:3, 0], [0.03, 0.0, 0.0])
+    _assert_invalid(measure_cross(box, laser, in_plane), "no_baseline")
+
+
+def test_occluded_crossing():
+    box = load_object("box")
+    laser, cam = rig_poses([0.03, 0.0, 0.0], [-1, 0, 0], 0.1, 0.05)
+    blocker = trimesh.creation.box(extents=(0.01, 0.01, 0.01))
+    blocker.apply_translation(0.5 * (cam[:3, 3] + [0.03, 0.0, 0.0]))
+    scene = trimesh.util.concatenate([box, blocker])
+    assert scene.is_watertight
+    _assert_invalid(measure_cross(scene, laser, cam), "occluded")
+    # Behind the object: the camera sees the box's far side only.
+    behind = look_at([-0.1, 0.02, 0.01], [0.03, 0.0, 0.0])
+    _assert_invalid(measure_cross(box, laser, behind), "occluded")
+
+
+def test_grazing_beam_and_grazing_view():
+    box = load_object("box")
+    target = np.array([0.03, 0.0, 0.0])
+    beam = oblique_beam(np.array([1.0, 0.0, 0.0]), np.radians(80), np.random.default_rng(0))
+    laser = look_at(target - 0.1 * beam, target)
+    cam = look_at(target + np.array([0.1, 0.03, 0.03]), target)
+    _assert_invalid(measure_cross(box, laser, cam), "grazing")
+    beam = oblique_beam(np.array([1.0, 0.0, 0.0]), np.radians(60), np.random.default_rng(0))
+    meas = measure_cross(box, *rig_poses(target, beam, 0.1, 0.05))
+    assert meas.valid and np.degrees(meas.incidence) == pytest.approx(60.0, abs=1e-6)
+    laser, _ = rig_poses(target, [-1, 0, 0], 0.1, 0.05)
+    cam = look_at(target + np.array([0.01, 0.07, 0.07]), target)
+    _assert_invalid(measure_cross(box, laser, cam), "grazing")
+
+
+def test_edge_and_too_few_points():
+    box = load_object("box")
+    # The crossing 1 mm from the edge y = 25 mm, both faces lit and seen: a crease in stripe x.
+    laser, cam = rig_poses([0.03, 0.024, 0.0], [-1, -1, 0], 0.1, 0.05, roll=0.2)
+    _assert_invalid(measure_cross(box, laser, cam), "edge")
+    # A 2 mm stick: the stripe across it leaves the object within 1 mm of the crossing.
+    stick = load_object("box", extents=(0.01, 0.002, 0.06))
+    laser, cam = rig_poses([0.005, 0.0, 0.0], [-1, 0, 0], 0.08, 0.05)
+    meas = measure_cross(stick, laser, cam)
+    _assert_invalid(meas, "too_few_points")
+
+
+@pytest.mark.parametrize("noise_px", [0.0, 0.2])
+def test_valid_means_right_on_a_box_with_edges_and_corners(noise_px):
+    """Random rigs aimed anywhere on a box, edges and corners included: no wrong answer is valid."""
+    box = load_object("box")
+    caster = RayCaster(box)
+    rng = np.random.default_rng(21)
+    valid = 0
+    for i in range(60):
+        d = rng.normal(size=3)
+        d /= np.linalg.norm(d)
+        target = caster.first_hits((-0.3 * d)[None], d[None])[0][0]
+        beam = d + 0.5 * rng.normal(size=3)
+        distance, baseline = rng.uniform(0.05, 0.15), rng.uniform(0.02, 0.08)
+        laser, cam = rig_poses(target, beam, distance, baseline, rng.uniform(0, 3))
+        meas = measure_cross(box, laser, cam, noise_px=noise_px, rng=i)
+        if not meas.valid:
+            assert meas.reason.split(":")[0] in (
+                "occluded",
+                "grazing",
+                "edge",
+                "too_few_points",
+                "uncertain",
+                "outside_image",
+            )
+            continue
+        valid += 1
+        truth, _ = caster.first_hits(laser[None, :3, 3], laser[None, :3, 2])
+        error = np.radians(angle_deg(meas.normal, true_normal(box, truth[0])))
+        assert error <= 4 * meas.angle_std + 1e-6
+        assert abs(np.linalg.norm(meas.point - truth[0])) <= 4 * meas.range_std + 1e-7
+    assert valid >= 20
+
+
+def test_faceted_mesh_noise_free_valid_normals_match_faces():
+    mesh = load_object("random/100")
+    caster = RayCaster(mesh)
+    rng = np.random.default_rng(4)
+    valid = 0
+    for _ in range(40):
+        d = rng.normal(size=3)
+        d /= np.linalg.norm(d)
+        target = caster.first_hits((-0.3 * d)[None], d[None])[0][0]
+        laser, cam = rig_poses(target, d + 0.3 * rng.normal(size=3), 0.1, 0.05, rng.uniform(0, 3))
+        meas = measure_cross(mesh, laser, cam)
+        if meas.valid:
+            valid += 1
+            # Creases under ~6 degrees pass the residual test: the normal averages those facets.
+            assert angle_deg(meas.normal, true_normal(mesh, meas.point)) < 3.0
+    assert valid >= 10
+
+
+# ------------------------------------------------------------------------------ noise model
+
+
+def test_noise_statistics_match_reported_uncertainty_and_triangulation_model():
+    box = load_object("box")
+    target = np.array([0.03, 0.0, 0.0])
+    distance, baseline, sigma_px = 0.1, 0.05, 0.2
+    laser, cam = rig_poses(target, [-1, 0, 0], distance, baseline)
+    rng = np.random.default_rng(5)
+    runs = [measure_cross(box, laser, cam, noise_px=sigma_px, rng=rng) for _ in range(150)]
+    assert all(m.valid for m in runs)
+    ranges = np.array([m.range for m in runs])
+    normal_errors = np.radians([angle_deg(m.normal, [-1, 0, 0]) for m in runs])
+    assert abs(ranges.mean() - distance) < 4 * ranges.std() / np.sqrt(len(runs))  # unbiased
+    reported = np.median([m.range_std for m in runs])
+    assert 0.6 < ranges.std() / reported < 1.6
+    # Two dof of normal error: E[angle^2] = angle_std^2.
+    assert 0.6 < np.sqrt(np.mean(normal_errors**2)) / np.median([m.angle_std for m in runs]) < 1.6
+    # One stripe point: sigma_z ~ z^2 sigma_px / (f b) for the camera 45 deg off both planes
+    # (its baseline perpendicular to a light plane is b / sqrt(2)); the fit averages n points.
+    point_sigma = distance**2 * sigma_px / (500.0 * baseline / np.sqrt(2))
+    n = np.mean([sum(m.n_points) for m in runs])
+    assert point_sigma / np.sqrt(n) < ranges.std() < point_sigma
+
+
+def test_noise_is_reproducible_with_a_seed_and_zero_noise_is_exact():
+    sphere = load_object("sphere", subdivisions=4)
+    laser, cam = rig_poses([0.0, 0.0, 0.03], [0.2, 0.1, -1.0], 0.08, 0.05)
+    a = measure_cross(sphere, laser, cam, noise_px=0.3, rng=9)
+    b = measure_cross(sphere, laser, cam, noise_px=0.3, rng=np.random.default_rng(9))
+    assert a.valid and a.range == b.range and np.array_equal(a.normal, b.normal)
+    exact = measure_cross(sphere, laser, cam)
+    assert exact.range != a.range and exact.range_std < 1e-5 < a.range_std
+
+
+# --------------------------------------------------------------------------- input checks
+
+
+def test_bad_inputs_raise_grasp_error():
+    box = load_object("box")
+    laser, cam = rig_poses([0.03, 0.0, 0.0], [-1, 0, 0], 0.1, 0.05)
+    with pytest.raises(GraspError, match="laser_pose"):
+        measure_cross(box, np.eye(3), cam)
+    skew = cam.copy()
+    skew[:3, :3] *= 2.0
+    with pytest.raises(GraspError, match="camera_pose"):
+        measure_cross(box, laser, skew)
+    with pytest.raises(GraspError, match="noise_px"):
+        measure_cross(box, laser, cam, noise_px=-0.1)
+    with pytest.raises(GraspError, match="camera"):
+        measure_cross(box, laser, cam, camera="opencv")
+    with pytest.raises(GraspError, match="empty"):
+        measure_cross(trimesh.Trimesh(), laser, cam)
+
+
+def test_open_mesh_warns_that_normals_may_be_ambiguous():
+    box = load_object("box")
+    open_box = trimesh.Trimesh(box.vertices, box.faces[2:], process=False)  # one face removed
+    laser, cam = rig_poses([0.03, 0.0, 0.0], [-1, 0, 0], 0.1, 0.05)
+    with pytest.warns(UserWarning, match="not watertight"):
+        measure_cross(open_box, laser, cam)
+
+
+def test_pure_python_ray_backend_works_with_a_warning():
+    sphere = load_object("sphere", subdivisions=4)
+    laser, cam = rig_poses([0.0, 0.0, 0.03], [0.2, 0.1, -1.0], 0.08, 0.05)
+    fast = measure_cross(sphere, laser, cam)
+    slow_mesh = sphere.copy()
+    slow_mesh.ray = trimesh.ray.ray_triangle.RayMeshIntersector(slow_mesh)
+    with pytest.warns(RuntimeWarning, match="pure-Python"):
+        slow = measure_cross(slow_mesh, laser, cam)
+    assert fast.valid and slow.valid
+    assert slow.range == pytest.approx(fast.range, abs=1e-9)
+    np.testing.assert_allclose(slow.normal, fast.normal, atol=1e-9)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        measure_cross(sphere, laser, cam)  # embree: no warning
+
+
+# -------------------------------------------------------------------------------- posture
+
+
+def _posed(mesh, angle_deg, axis, offset):
+    pose = trimesh.transformations.rotation_matrix(np.radians(angle_deg), axis)
+    pose[:3, 3] = offset
+    moved = mesh.copy()
+    moved.apply_transform(pose)
+    return moved, pose
+
+
+@pytest.mark.parametrize("name", ["box", "random/007"])
+def test_posture_recovers_a_known_offset_from_noise_free_scans(name):
+    mesh = load_object(name)
+    held, true_pose = _posed(mesh, 5.0, [0.3, -0.5, 1.0], [0.003, -0.002, 0.004])
+    points, normals = measurements_to_arrays(ring_scan(held, distance=0.1))
+    assert len(points) >= 20
+    start_t, start_r = pose_error(np.eye(4), true_pose)
+    est = estimate_pose(mesh, points, normals)
+    assert est.converged and est.rank == 6
+    t_err, r_err = pose_error(est.pose, true_pose)
+    assert t_err <= 1e-3 and np.degrees(r_err) <= 1.0
+    assert t_err < 0.05 * start_t and r_err < 0.05 * start_r
+    # The measured points lie on the mesh at the estimated pose.
+    assert est.rms < 5e-6
+
+
+def test_posture_from_noisy_scan_and_unobservable_spin_of_a_cylinder():
+    duck = load_object("duck")
+    held, true_pose = _posed(duck, 4.0, [1.0, 0.2, 0.1], [-0.002, 0.003, 0.001])
+    points, normals = measurements_to_arrays(ring_scan(held, distance=0.1, noise_px=0.2, rng=3))
+    est = estimate_pose(duck, points, normals)
+    t_err, r_err = pose_error(est.pose, true_pose)
+    assert est.converged and t_err <= 1e-3 and np.degrees(r_err) <= 1.0
+
+    cyl = load_object("cylinder")
+    held, true_pose = _posed(cyl, 3.0, [0.0, 0.0, 1.0], [0.002, -0.001, 0.0])
+    points, normals = measurements_to_arrays(ring_scan(held, distance=0.1))
+    est = estimate_pose(cyl, points, normals)
+    # Side points only: the spin about the axis and the slide along it stay undetermined.
+    assert est.converged and est.rank == 4
+    np.testing.assert_allclose(est.pose[:2, 3], true_pose[:2, 3], atol=1e-4)
+
+
+def test_estimate_pose_bad_input():
+    box = load_object("box")
+    with pytest.raises(GraspError, match="points"):
+        estimate_pose(box, np.zeros((3, 3)))
+    with pytest.raises(GraspError, match="normals"):
+        estimate_pose(box, np.zeros((8, 3)), normals=np.zeros((7, 3)))
+
+
+# ----------------------------------------------------------------------------- paper hand
+
+
+@pytest.fixture(scope="module")
+def paper_hand():
+    import graspopt
+
+    return graspopt.load_hand("paper")
+
+
+def held_box(hand):
+    """A 30 mm cube held where the sensing fingers look at their neutral angles."""
+    centre = np.array([0.0, 0.0, hand.frame_pose(hand.neutral(), "laser")[2, 3]])
+    box = load_object("box", extents=(0.03, 0.03, 0.03))
+    box.apply_translation(centre)
+    return box, centre
+
+
+def test_aiming_on_the_paper_hand_measures_the_target(paper_hand):
+    box, centre = held_box(paper_hand)
+    caster = RayCaster(box)
+    sensing = np.r_[paper_hand.finger_dofs("eye"), paper_hand.finger_dofs("laser")]
+    successes, reasons = 0, []
+    for az in np.radians([30.0, 90.0, 150.0, 270.0]):
+        for el in np.radians([-20.0, 0.0, 20.0]):
+            out = np.array([np.cos(el) * np.cos(az), np.cos(el) * np.sin(az), np.sin(el)])
+            target = caster.first_hits((centre + 0.2 * out)[None], (-out)[None])[0][0]
+            q, ok, reason = aim_sensors(paper_hand, target, box)
+            if not ok:
+                assert reason.split(":")[0] in (
+                    "unreachable",
+                    "occluded",
+                    "no_baseline",
+                    "outside_image",
+                    "grazing",
+                    "too_few_points",
+                    "edge",
+                    "uncertain",
+                ), reason
+                np.testing.assert_array_equal(q, paper_hand.neutral())
+                reasons.append(reason)
+                continue
+            successes += 1
+            laser = paper_hand.frame_pose(q, "laser")
+            off_axis = np.cross(laser[:3, 2], target - laser[:3, 3])
+            assert np.linalg.norm(off_axis) < 1e-6 and laser[:3, 2] @ (target - laser[:3, 3]) > 0
+            np.testing.assert_array_equal(np.delete(q, sensing), np.delete(paper_hand.neutral(), sensing))
+            assert np.all(q >= paper_hand.lower - 1e-12) and np.all(q <= paper_hand.upper + 1e-12)
+            meas = measure_with_hand(paper_hand, q, box, noise_px=0.0)
+            assert meas.valid
+            np.testing.assert_allclose(meas.point, target, atol=1e-7)
+            assert angle_deg(meas.normal, true_normal(box, target)) < 1e-4
+            noisy = measure_with_hand(paper_hand, q, box, rng=1)  # default 0.2 px
+            if noisy.valid:
+                assert np.linalg.norm(noisy.point - target) < 5 * noisy.range_std + 1e-6
+    assert successes >= 2, reasons
+
+
+def test_aiming_fails_with_a_reason(paper_hand):
+    q, ok, reason = aim_sensors(paper_hand, [0.0, 0.0, -0.3])  # far below the palm
+    assert not ok and reason.startswith("unreachable")
+    np.testing.assert_array_equal(q, paper_hand.neutral())
+    with pytest.raises(GraspError, match="target"):
+        aim_sensors(paper_hand, [0.0, 0.0])
+    with pytest.raises(GraspError, match="sensing fingers"):
+        measure_with_hand(object(), paper_hand.neutral(), load_object("box"))
