@@ -32,6 +32,10 @@ Hands
   from the base (the upper joints at ``z = 0``) and the object is above them; names of copy ``k``
   carry the prefix ``f{k}_``. Tip radius 9.5 mm (the hemisphere of the ``lower_link`` mesh).
 
+Queries cache the kinematics of the last ``q`` (and the contact Jacobians of the last points) in
+private Pinocchio workspaces, so ``contact_jacobians`` then ``joint_torques`` at the same ``q``
+run forward kinematics once; the Jacobians returned are read-only views of that cache.
+
 The ``effort`` of those two URDFs (15 N m for Allegro, 1000 N m for ``finger_edu``) are
 placeholders, not motor limits; ``load_hand`` replaces them by the makers' figures:
 :data:`ALLEGRO_TORQUE_LIMIT` and :data:`TRIFINGER_TORQUE_LIMIT`.
@@ -71,6 +75,8 @@ ALLEGRO_TORQUE_LIMIT = 0.7
 #: TriFinger motor torque limit (Wuthrich et al. 2020; ``trifinger_simulation``), N m.
 TRIFINGER_TORQUE_LIMIT = 0.36
 
+# Height above the palm (m) at which the paper hand's sensors look in the neutral pose.
+_GRASP_HEIGHT = 0.07
 # Number of deterministic configurations sampled per hand to seed IK restarts.
 _IK_SEEDS = 512
 # IK attempts per finger (the first from q0 or the nearest seed, then the next seeds).
@@ -242,6 +248,9 @@ class Hand:
         self._tip_radii = np.array([f.tip_radius for f in fingers], dtype=float)
         self._finger_dofs = [self._dofs[f.name] for f in fingers]
         self._finger_dof_union = np.unique(np.concatenate(self._finger_dofs))
+        if self._finger_dof_union.size != sum(d.size for d in self._finger_dofs):
+            # IK solves the fingers as independent chains.
+            raise GraspError(f"grasping fingers must not share joints: {[f.joints for f in fingers]}")
         self._lwa = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
         n = len(fingers)
         # Rows 3i..3i+2 keep the columns of the joints that move finger i's fingertip link.
@@ -800,6 +809,14 @@ def _paper_hand() -> Hand:
     q = np.zeros(hand.nq)
     for i in (1, 2, 3):
         q[hand.finger_dofs(f"finger{i}")] = (0.0, 0.1, 0.3)
+    # Sensors look along their finger, whose axis passes through the bending joint: bend each
+    # so it points at the palm axis at the grasp height.
+    pin = _pin()
+    data = hand.model.createData()
+    pin.forwardKinematics(hand.model, data, q)
+    for sensor in ("eye", "laser"):
+        joint = data.oMi[hand.model.getJointId(f"{sensor}_bend")].translation
+        q[hand.finger_dofs(sensor)[1]] = math.atan2(math.hypot(joint[0], joint[1]), _GRASP_HEIGHT - joint[2])
     hand.set_neutral(q)
     return hand
 

@@ -21,11 +21,15 @@ Frames and conventions
   ``a_i`` has its ``finger{i}_tip`` frame at ``r_i - rho * a_i``.
 * The eyed finger (``eye_ring``, ``eye_bend``) and the laser finger (``laser_ring``,
   ``laser_bend``) each ride on their own ring gear around the palm: ``*_ring`` is a revolute
-  joint about the palm axis through the palm centre, ``*_bend`` a bending joint (positive tilts
-  the finger inward). At their distal ends sit the ``camera`` frame (optical axis ``+z``, OpenCV
-  axes: ``x`` right, ``y`` down) and the ``laser`` frame (beam along ``+z``; the cross's two
-  light planes are its ``x-z`` and ``y-z`` planes). At zero angles both look horizontally inward
-  at the palm axis, at the height where a grasped object sits.
+  joint about the palm axis through the palm centre, then a fixed mast rises above the grasp
+  region to ``*_bend``, a bending joint (positive tilts the distal link inward, past horizontal
+  to look down into the hand). At their distal ends sit the ``camera`` frame (optical axis
+  ``+z``, OpenCV axes: ``x`` right, ``y`` down) and the ``laser`` frame (beam along ``+z``; the
+  cross's two light planes are its ``x-z`` and ``y-z`` planes). Both look along their distal
+  link, so the axis passes through the bending joint: the ring angle sets its azimuth, the bend
+  its elevation, and every point of the grasp region can be aimed at.
+  ``graspopt.load_hand("paper")``'s neutral pose bends them to look at the palm axis at the
+  grasp height.
 * Every joint is a micro DC servomotor with a reduction gearhead: the ``effort`` limits are of
   that order (0.3 to 1 N m). Masses include the motor each link carries; inertias are those of
   the primitive shape (solid cylinder, box or sphere) with that mass.
@@ -64,10 +68,12 @@ RING_HEIGHTS = {"eye": -0.004, "laser": -0.008}  # the two rings are stacked aro
 SENSOR_AZIMUTHS_DEG = {"eye": 60.0, "laser": 180.0}  # ring angle zero, between grasping fingers
 CARRIAGE_SIZE = (0.016, 0.016, 0.012)  # box riding on the ring (radial, tangential, vertical)
 CARRIAGE_MASS = 0.030  # carriage with the bending motor
-SENSOR_BEND_HEIGHT = 0.010  # carriage to the bending joint
-SENSOR_LINK_LENGTH = 0.085  # bending joint to the sensor
-SENSOR_LINK_RADIUS = 0.007
-SENSOR_LINK_MASS = 0.025
+SENSOR_MAST_HEIGHT = 0.120  # the sensing finger's fixed proximal part: ring to bending joint
+MAST_RADIUS = 0.005
+MAST_MASS = 0.012
+SENSOR_LINK_LENGTH = 0.020  # bending joint to the sensor housing
+SENSOR_LINK_RADIUS = 0.006
+SENSOR_LINK_MASS = 0.008
 SENSOR_HOUSING = (0.014, 0.016, 0.016)  # box at the distal end holding camera or laser diode
 SENSOR_HOUSING_MASS = 0.012
 
@@ -76,7 +82,7 @@ TWIST_LIMITS = (-math.pi / 2, math.pi / 2, 0.5, 3.0)
 BEND1_LIMITS = (-0.6, 1.7, 0.8, 3.0)
 BEND2_LIMITS = (-0.3, 2.0, 0.4, 4.0)
 RING_LIMITS = (-math.pi, math.pi, 0.3, 2.0)
-SENSOR_BEND_LIMITS = (-0.5, 1.3, 0.3, 3.0)
+SENSOR_BEND_LIMITS = (-0.3, 2.9, 0.3, 3.0)
 
 URDF_PATH = Path(__file__).resolve().parent / "urdf" / "paper_hand.urdf"
 
@@ -208,41 +214,57 @@ def _grasping_finger(i: int, azimuth: float) -> str:
     return text
 
 
-# Sensor frame axes in the sensor link frame (x radially outward, z along the link):
-# z_sensor = -x (inward), y_sensor = -z (down: OpenCV image rows), x_sensor = +y.
-_SENSOR_ROTATION = np.array([[0.0, 0.0, -1.0], [1.0, 0.0, 0.0], [0.0, -1.0, 0.0]])
+# Sensor frame axes in the sensor link frame (x radially outward, z along the link): the sensor
+# looks along the link, z_sensor = +z; x_sensor = +y (tangential); y_sensor = z x x = -x, which
+# points inward and down once the finger bends towards the object (OpenCV image rows).
+_SENSOR_ROTATION = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
+
+
+def _on_one_axis(parts) -> tuple[float, float, np.ndarray]:
+    """Mass, centre height and principal moments of solids centred on one vertical line.
+
+    ``parts`` holds ``(mass, centre height, (ixx, iyy, izz) about its own centre)``; the moments
+    are summed about the common centre of mass with the parallel-axis theorem.
+    """
+    mass = sum(m for m, _, _ in parts)
+    com = sum(m * z for m, z, _ in parts) / mass
+    moments = sum(np.array(own) + np.array([1.0, 1.0, 0.0]) * m * (z - com) ** 2 for m, z, own in parts)
+    return mass, com, moments
 
 
 def _sensor_finger(prefix: str, frame: str) -> str:
-    """Ring carriage, bending link and the ``frame`` sensor of the ``prefix`` finger."""
+    """Ring carriage with its mast, bending link and the ``frame`` sensor of the ``prefix`` finger."""
     azimuth = math.radians(SENSOR_AZIMUTHS_DEG[prefix])
     text = _joint(f"{prefix}_ring", "revolute", "palm", f"{prefix}_carriage", (0, 0, RING_HEIGHTS[prefix]),
                   (0, 0, azimuth), (0, 0, 1), RING_LIMITS)
+    mast = SENSOR_MAST_HEIGHT
+    mass, com, moments = _on_one_axis([
+        (CARRIAGE_MASS, 0.0, _box_inertia(CARRIAGE_MASS, CARRIAGE_SIZE)),
+        (MAST_MASS, mast / 2, _cylinder_inertia(MAST_MASS, MAST_RADIUS, mast)),
+    ])
     text += _link(
         f"{prefix}_carriage",
-        _inertial(CARRIAGE_MASS, (RING_RADIUS, 0, 0), _box_inertia(CARRIAGE_MASS, CARRIAGE_SIZE))
-        + _shapes(_box(CARRIAGE_SIZE), (RING_RADIUS, 0, 0), "motor"),
+        _inertial(mass, (RING_RADIUS, 0, com), moments)
+        + _shapes(_box(CARRIAGE_SIZE), (RING_RADIUS, 0, 0), "motor")
+        + _shapes(_cyl(MAST_RADIUS, mast), (RING_RADIUS, 0, mast / 2), "link"),
     )
     text += _joint(f"{prefix}_bend", "revolute", f"{prefix}_carriage", f"{prefix}_link",
-                   (RING_RADIUS, 0, SENSOR_BEND_HEIGHT), axis=_INWARD, limits=SENSOR_BEND_LIMITS)
+                   (RING_RADIUS, 0, mast), axis=_INWARD, limits=SENSOR_BEND_LIMITS)
     length, r = SENSOR_LINK_LENGTH, SENSOR_LINK_RADIUS
     housing_xyz = (0, 0, length)
-    link_com_mass = SENSOR_LINK_MASS + SENSOR_HOUSING_MASS
-    com_z = (SENSOR_LINK_MASS * length / 2 + SENSOR_HOUSING_MASS * length) / link_com_mass
-    # Parallel-axis sum of the link cylinder and the housing box about the common centre of mass.
-    cyl = np.array(_cylinder_inertia(SENSOR_LINK_MASS, r, length))
-    box = np.array(_box_inertia(SENSOR_HOUSING_MASS, SENSOR_HOUSING))
-    d_cyl, d_box = length / 2 - com_z, length - com_z
-    shift = np.array([1.0, 1.0, 0.0])
-    moments = cyl + box + shift * (SENSOR_LINK_MASS * d_cyl**2 + SENSOR_HOUSING_MASS * d_box**2)
+    mass, com, moments = _on_one_axis([
+        (SENSOR_LINK_MASS, length / 2, _cylinder_inertia(SENSOR_LINK_MASS, r, length)),
+        (SENSOR_HOUSING_MASS, length, _box_inertia(SENSOR_HOUSING_MASS, SENSOR_HOUSING)),
+    ])
     text += _link(
         f"{prefix}_link",
-        _inertial(link_com_mass, (0, 0, com_z), moments)
+        _inertial(mass, (0, 0, com), moments)
         + _shapes(_cyl(r, length), (0, 0, length / 2), "link")
         + _shapes(_box(SENSOR_HOUSING), housing_xyz, "sensor"),
     )
-    # The sensor looks out of the inner face of its housing.
-    sensor_xyz = (-SENSOR_HOUSING[0] / 2, 0, length)
+    # The sensor looks out of the distal face of its housing, along the link: its axis passes
+    # through the bending joint, so ring and bend can aim it at any point of the grasp region.
+    sensor_xyz = (0, 0, length + SENSOR_HOUSING[2] / 2)
     text += _joint(f"{frame}_joint", "fixed", f"{prefix}_link", frame, sensor_xyz, _rpy(_SENSOR_ROTATION))
     text += _link(frame)
     return text

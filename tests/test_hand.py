@@ -119,10 +119,18 @@ def test_sensor_frames_look_inward_at_the_grasp_region(paper, sensor, frame):
     R, o = T[:3, :3], T[:3, 3]
     assert np.allclose(R.T @ R, np.eye(3)) and np.isclose(np.linalg.det(R), 1.0)
     z, y = R[:, 2], R[:, 1]
-    # Optical axis / beam horizontal and through the palm axis; image rows (y) point down.
-    assert np.isclose(z[2], 0, atol=1e-9) and np.isclose(y[2], -1)
-    closest = o + z * (-(o[:2] @ z[:2]))
-    assert np.linalg.norm(closest[:2]) < 1e-9 and 0.05 < closest[2] < 0.13
+    # Optical axis / beam inward and down through the palm axis at the grasp height; the image
+    # rows (y) point down.
+    assert z[2] < 0 and y[2] < 0
+    t = -(o[:2] @ z[:2]) / (z[:2] @ z[:2])
+    closest = o + t * z
+    assert t > 0 and np.linalg.norm(closest[:2]) < 1e-9 and np.isclose(closest[2], 0.07)
+    # The axis passes through the bending joint: any point of the grasp region can be aimed at.
+    bend = paper.model.getJointId(f"{sensor}_bend")
+    data = paper.model.createData()
+    pin.forwardKinematics(paper.model, data, paper.neutral())
+    joint = data.oMi[bend].translation
+    assert np.linalg.norm(np.cross(joint - o, z)) < 1e-12
     # The ring joint carries the sensor around the palm axis.
     q = paper.neutral()
     q[paper.finger_dofs(sensor)[0]] += 0.5

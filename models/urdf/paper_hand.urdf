@@ -311,9 +311,9 @@
   </joint>
   <link name="eye_carriage">
     <inertial>
-      <origin xyz="0.062 0 0" rpy="0 0 0"/>
-      <mass value="0.03"/>
-      <inertia ixx="1e-06" ixy="0" ixz="0" iyy="1e-06" iyz="0" izz="1.28e-06"/>
+      <origin xyz="0.062 0 0.0171428571429" rpy="0 0 0"/>
+      <mass value="0.042"/>
+      <inertia ixx="4.63321428571e-05" ixy="0" ixz="0" iyy="4.63321428571e-05" iyz="0" izz="1.43e-06"/>
     </inertial>
     <visual>
       <origin xyz="0.062 0 0" rpy="0 0 0"/>
@@ -324,43 +324,52 @@
       <origin xyz="0.062 0 0" rpy="0 0 0"/>
       <geometry><box size="0.016 0.016 0.012"/></geometry>
     </collision>
+    <visual>
+      <origin xyz="0.062 0 0.06" rpy="0 0 0"/>
+      <geometry><cylinder radius="0.005" length="0.12"/></geometry>
+      <material name="link"/>
+    </visual>
+    <collision>
+      <origin xyz="0.062 0 0.06" rpy="0 0 0"/>
+      <geometry><cylinder radius="0.005" length="0.12"/></geometry>
+    </collision>
   </link>
   <joint name="eye_bend" type="revolute">
     <parent link="eye_carriage"/>
     <child link="eye_link"/>
-    <origin xyz="0.062 0 0.01" rpy="0 0 0"/>
+    <origin xyz="0.062 0 0.12" rpy="0 0 0"/>
     <axis xyz="0 -1 0"/>
-    <limit lower="-0.5" upper="1.3" effort="0.3" velocity="3"/>
+    <limit lower="-0.3" upper="2.9" effort="0.3" velocity="3"/>
   </joint>
   <link name="eye_link">
     <inertial>
-      <origin xyz="0 0 0.0562837837838" rpy="0 0 0"/>
-      <mass value="0.037"/>
-      <inertia ixx="3.05156036036e-05" ixy="0" ixz="0" iyy="3.04556036036e-05" iyz="0" izz="1.0645e-06"/>
+      <origin xyz="0 0 0.016" rpy="0 0 0"/>
+      <mass value="0.02"/>
+      <inertia ixx="1.33066666667e-06" ixy="0" ixz="0" iyy="1.27066666667e-06" iyz="0" izz="5.96e-07"/>
     </inertial>
     <visual>
-      <origin xyz="0 0 0.0425" rpy="0 0 0"/>
-      <geometry><cylinder radius="0.007" length="0.085"/></geometry>
+      <origin xyz="0 0 0.01" rpy="0 0 0"/>
+      <geometry><cylinder radius="0.006" length="0.02"/></geometry>
       <material name="link"/>
     </visual>
     <collision>
-      <origin xyz="0 0 0.0425" rpy="0 0 0"/>
-      <geometry><cylinder radius="0.007" length="0.085"/></geometry>
+      <origin xyz="0 0 0.01" rpy="0 0 0"/>
+      <geometry><cylinder radius="0.006" length="0.02"/></geometry>
     </collision>
     <visual>
-      <origin xyz="0 0 0.085" rpy="0 0 0"/>
+      <origin xyz="0 0 0.02" rpy="0 0 0"/>
       <geometry><box size="0.014 0.016 0.016"/></geometry>
       <material name="sensor"/>
     </visual>
     <collision>
-      <origin xyz="0 0 0.085" rpy="0 0 0"/>
+      <origin xyz="0 0 0.02" rpy="0 0 0"/>
       <geometry><box size="0.014 0.016 0.016"/></geometry>
     </collision>
   </link>
   <joint name="camera_joint" type="fixed">
     <parent link="eye_link"/>
     <child link="camera"/>
-    <origin xyz="-0.007 0 0.085" rpy="-1.57079632679 0 1.57079632679"/>
+    <origin xyz="0 0 0.028" rpy="0 0 1.57079632679"/>
   </joint>
   <link name="camera">
   </link>
@@ -373,9 +382,9 @@
   </joint>
   <link name="laser_carriage">
     <inertial>
-      <origin xyz="0.062 0 0" rpy="0 0 0"/>
-      <mass value="0.03"/>
-      <inertia ixx="1e-06" ixy="0" ixz="0" iyy="1e-06" iyz="0" izz="1.28e-06"/>
+      <origin xyz="0.062 0 0.0171428571429" rpy="0 0 0"/>
+      <mass value="0.042"/>
+      <inertia ixx="4.63321428571e-05" ixy="0" ixz="0" iyy="4.63321428571e-05" iyz="0" izz="1.43e-06"/>
     </inertial>
     <visual>
       <origin xyz="0.062 0 0" rpy="0 0 0"/>
@@ -386,43 +395,52 @@
       <origin xyz="0.062 0 0" rpy="0 0 0"/>
       <geometry><box size="0.016 0.016 0.012"/></geometry>
     </collision>
+    <visual>
+      <origin xyz="0.062 0 0.06" rpy="0 0 0"/>
+      <geometry><cylinder radius="0.005" length="0.12"/></geometry>
+      <material name="link"/>
+    </visual>
+    <collision>
+      <origin xyz="0.062 0 0.06" rpy="0 0 0"/>
+      <geometry><cylinder radius="0.005" length="0.12"/></geometry>
+    </collision>
   </link>
   <joint name="laser_bend" type="revolute">
     <parent link="laser_carriage"/>
     <child link="laser_link"/>
-    <origin xyz="0.062 0 0.01" rpy="0 0 0"/>
+    <origin xyz="0.062 0 0.12" rpy="0 0 0"/>
     <axis xyz="0 -1 0"/>
-    <limit lower="-0.5" upper="1.3" effort="0.3" velocity="3"/>
+    <limit lower="-0.3" upper="2.9" effort="0.3" velocity="3"/>
   </joint>
   <link name="laser_link">
     <inertial>
-      <origin xyz="0 0 0.0562837837838" rpy="0 0 0"/>
-      <mass value="0.037"/>
-      <inertia ixx="3.05156036036e-05" ixy="0" ixz="0" iyy="3.04556036036e-05" iyz="0" izz="1.0645e-06"/>
+      <origin xyz="0 0 0.016" rpy="0 0 0"/>
+      <mass value="0.02"/>
+      <inertia ixx="1.33066666667e-06" ixy="0" ixz="0" iyy="1.27066666667e-06" iyz="0" izz="5.96e-07"/>
     </inertial>
     <visual>
-      <origin xyz="0 0 0.0425" rpy="0 0 0"/>
-      <geometry><cylinder radius="0.007" length="0.085"/></geometry>
+      <origin xyz="0 0 0.01" rpy="0 0 0"/>
+      <geometry><cylinder radius="0.006" length="0.02"/></geometry>
       <material name="link"/>
     </visual>
     <collision>
-      <origin xyz="0 0 0.0425" rpy="0 0 0"/>
-      <geometry><cylinder radius="0.007" length="0.085"/></geometry>
+      <origin xyz="0 0 0.01" rpy="0 0 0"/>
+      <geometry><cylinder radius="0.006" length="0.02"/></geometry>
     </collision>
     <visual>
-      <origin xyz="0 0 0.085" rpy="0 0 0"/>
+      <origin xyz="0 0 0.02" rpy="0 0 0"/>
       <geometry><box size="0.014 0.016 0.016"/></geometry>
       <material name="sensor"/>
     </visual>
     <collision>
-      <origin xyz="0 0 0.085" rpy="0 0 0"/>
+      <origin xyz="0 0 0.02" rpy="0 0 0"/>
       <geometry><box size="0.014 0.016 0.016"/></geometry>
     </collision>
   </link>
   <joint name="laser_joint" type="fixed">
     <parent link="laser_link"/>
     <child link="laser"/>
-    <origin xyz="-0.007 0 0.085" rpy="-1.57079632679 0 1.57079632679"/>
+    <origin xyz="0 0 0.028" rpy="0 0 1.57079632679"/>
   </joint>
   <link name="laser">
   </link>
