@@ -21,14 +21,16 @@ Modelling choices
   the object's load changes. The torques are constant (feed-forward), clipped to the torque limits
   (``ctrlrange``), as a torque-controlled servo would apply them.
 * **Servo stiffness.** Constant torques alone do not hold an object: with hemispherical tips
-  rolling on it, the grasp's geometric stiffness is negative and grows with the grip force. In
-  this simulation, at zero stiffness, every sphere and box grasp tried dropped within 0.2-1.2 s,
-  even at three times the friction minimum. The joints of the grasping fingers therefore get a
-  spring about ``grasp.q``, as a servo's position loop would give them. It adds no torque in the
-  planned posture, so the statics are the plan's. Its stiffness is ``4 rad^-1`` times the largest
-  applied finger torque (about twice what the box grasps need), so it grows with the grip:
-  strong grasps are stable, weak ones are not propped up. For the sphere, the slip threshold
-  stays within 3 % of the predicted ``g_min`` for any stiffness from 0.03 to 1 N m/rad.
+  rolling on it, the grasp's geometric stiffness is negative and grows with the grip force. At
+  zero stiffness every sphere and box grasp of the tests drops within 0.1-0.2 s, even when they
+  squeeze at several times the friction minimum. The joints of the grasping fingers therefore get
+  a spring about ``grasp.q``, as a servo's position loop would give them. It adds no torque in
+  the planned posture, so the statics are the plan's. Finger ``i``'s joints get the diagonal of
+  :math:`J_i^T k_i J_i` with :math:`k_i = 100\,\mathrm{m^{-1}} \cdot |f_i|`, a fingertip
+  stiffness under which a 1 cm deflection changes the force by its own size. It grows with the
+  grip: strong grasps are stable, weak ones are not propped up. Near the friction minimum the
+  spring is too weak to hold the object by itself: the sphere's simulated slip threshold is
+  within 2 % of the predicted ``g_min``.
 * **Sensing fingers** (not in contact) are locked at their ``q`` by joint equality constraints.
 * **Contacts.** ``condim=3`` (point contact with Coulomb friction), ``cone="elliptic"`` so that
   MuJoCo's cone is the Coulomb cone ``||f_t|| <= mu f_n`` the planner used (the default pyramid is
@@ -77,8 +79,9 @@ _IMPRATIO = 10.0
 _TIMESTEP = 5e-4
 _JOINT_DAMPING = 1e-3
 _JOINT_ARMATURE = 1e-6
-# Servo stiffness about the planned posture per newton-metre of the largest finger torque, 1/rad.
-_STIFFNESS_PER_TORQUE = 4.0
+# Fingertip servo stiffness about the planned posture per newton of that finger's force, 1/m:
+# a 1 cm deflection changes the force by its own size.
+_TIP_STIFFNESS_PER_NEWTON = 100.0
 # The simulation stops early once the object has clearly dropped, metres.
 _DROPPED = 0.03
 # Contact forces are averaged over this last fraction of the hold.
@@ -91,6 +94,7 @@ _START_DEPTH = 5e-4
 _MONITOR_PERIOD = 0.002
 
 _DECOMPOSITIONS = ("auto", "coacd", "hull")
+_HAND_COLLISIONS = ("all", "tips")
 _PIECES: dict = {}
 
 
@@ -126,8 +130,9 @@ class HoldResult:
         The joint torques applied, hand joint order, after clipping to the limits.
     torque_clipped : bool
         Whether any torque had to be clipped to its limit.
-    joint_stiffness : float
-        The servo stiffness about ``grasp.q`` of the grasping fingers' joints, N m/rad.
+    joint_stiffness : (nv,) float
+        The servo stiffness about ``grasp.q`` of each joint, N m/rad, hand joint order (zero for
+        the sensing fingers, which are locked).
     intensity : float or None
         The grasp intensity the torques were computed for with ``intensity=``; None for the
         planned torques.
@@ -154,7 +159,7 @@ class HoldResult:
     initial_penetration: dict
     torques: np.ndarray
     torque_clipped: bool
-    joint_stiffness: float
+    joint_stiffness: np.ndarray
     intensity: float | None
     max_penetration_mm: float
     time_held: float
@@ -240,7 +245,8 @@ def _quat_wxyz(R: np.ndarray) -> np.ndarray:
     return quat
 
 
-def _build(hand, pieces, mass, com, inertia, pose, q, mu, gravity, timestep, stiffness) -> _Sim:
+def _build(hand, pieces, mass, com, inertia, pose, q, mu, gravity, timestep, stiffness,
+           tips_only=False) -> _Sim:
     import mujoco
     import pinocchio as pin
 
@@ -267,7 +273,7 @@ def _build(hand, pieces, mass, com, inertia, pose, q, mu, gravity, timestep, sti
         joint.armature = _JOINT_ARMATURE
         if joint.name in grasping_joints:
             # Servo stiffness about the planned posture: no force at q, so the statics are the plan's.
-            joint.stiffness = [stiffness, 0.0, 0.0]
+            joint.stiffness = [float(stiffness[hand.joint_names.index(joint.name)]), 0.0, 0.0]
             joint.springref = float(q[hand.joint_names.index(joint.name)])
 
     # Tip sites from Pinocchio's frames, on the body that carries the tip frame's parent joint.
@@ -281,8 +287,19 @@ def _build(hand, pieces, mass, com, inertia, pose, q, mu, gravity, timestep, sti
         offset = pdata.oMi[jid].actInv(pdata.oMf[fid])
         body.add_site(name=f"tip_{name}", pos=offset.translation.copy(), size=[0.002, 0, 0])
         tip_bodies.append(body.name)
+        friction = [float(mu[len(tip_bodies) - 1]), 0.0, 0.0]
         for geom in _subtree_geoms(body):
-            geom.friction = [float(mu[len(tip_bodies) - 1]), 0.0, 0.0]
+            geom.friction = friction
+        if tips_only:
+            body.add_geom(name=f"graspopt_tip_{name}", type=mujoco.mjtGeom.mjGEOM_SPHERE,
+                          size=[hand.fingers[name].tip_radius, 0, 0], pos=offset.translation.copy(),
+                          contype=1, conaffinity=0, condim=3, friction=friction, solref=list(_SOLREF),
+                          solimp=list(_SOLIMP), mass=0.0)
+    if tips_only:
+        # Only the fingertip spheres (added above, after this loop's geoms) touch the object.
+        for geom in spec.geoms:
+            if not geom.name.startswith("graspopt_tip_"):
+                geom.contype = 0
 
     for jname in hand.joint_names:
         lim = float(hand.torque_limits[hand.joint_names.index(jname)])
@@ -455,6 +472,7 @@ def simulate_hold(
     settle: float = 0.1,
     decomposition: str = "auto",
     joint_stiffness: float | None = None,
+    hand_collision: str = "all",
     record: bool = False,
 ) -> HoldResult:
     r"""Hold ``mesh`` in MuJoCo with ``grasp``'s joint torques and report whether it stays put.
@@ -493,9 +511,14 @@ def simulate_hold(
         pieces otherwise (the convex hull if CoACD is not installed); ``"coacd"`` always
         decomposes; ``"hull"`` always uses the single convex hull.
     joint_stiffness : float, optional
-        Servo stiffness of the grasping fingers' joints about ``grasp.q``, N m/rad (a joint spring
-        with rest position ``grasp.q``: it adds no torque in the planned posture). By default
-        ``4 rad^-1`` times the largest applied finger torque (see the module notes).
+        Servo stiffness of the grasping fingers' joints about ``grasp.q``, N m/rad, the same for
+        every joint (a joint spring with rest position ``grasp.q``: it adds no torque in the planned
+        posture). By default each finger gets the joint stiffness that gives its fingertip a
+        Cartesian stiffness of ``100 m^-1`` times its force (see the module notes).
+    hand_collision : {"all", "tips"}
+        ``"all"``: every link of the hand collides with the object (the physical check).
+        ``"tips"``: only spheres of ``tip_radius`` at the fingertip centres do, the other links
+        pass through the object: this isolates the force plan from the posture's collisions.
     record : bool
         Keep the object's trajectory.
 
@@ -524,6 +547,8 @@ def simulate_hold(
             raise GraspError(f"{name} must be finite and > 0, got {value}")
     if not (math.isfinite(settle) and settle >= 0):
         raise GraspError(f"settle must be finite and >= 0, got {settle}")
+    if hand_collision not in _HAND_COLLISIONS:
+        raise GraspError(f"unknown hand_collision {hand_collision!r}; valid: {_HAND_COLLISIONS}")
     if decomposition not in _DECOMPOSITIONS:
         raise GraspError(f"unknown decomposition {decomposition!r}; valid: {_DECOMPOSITIONS}")
     direction = np.asarray(gravity_direction, dtype=float)
@@ -542,9 +567,9 @@ def simulate_hold(
     com = pose[:3, :3] @ com_local + pose[:3, 3]
 
     if intensity is None:
-        tau = np.array(grasp.torques, dtype=float)
+        tau, forces = np.array(grasp.torques, dtype=float), np.asarray(grasp.forces, dtype=float)
     else:
-        tau = _intensity_torques(hand, grasp, q, float(intensity), mass * gravity_vector, com)
+        tau, forces = _intensity_torques(hand, grasp, q, float(intensity), mass * gravity_vector, com)
     planning_gravity = np.asarray(hand.model.gravity.linear, dtype=float)
     if not np.allclose(planning_gravity, gravity_vector):
         tau = tau - hand.gravity_torques(q) + _gravity_torques(hand, q, gravity_vector)
@@ -553,14 +578,15 @@ def simulate_hold(
     applied = np.clip(tau, -limits, limits)
     clipped = bool(np.any(np.abs(applied - tau) > 1e-9 * np.maximum(1.0, np.abs(tau))))
     if joint_stiffness is None:
-        finger_dofs = np.concatenate([hand.finger_dofs(f) for f in hand.grasping_fingers[:3]])
-        joint_stiffness = _STIFFNESS_PER_TORQUE * float(np.abs(applied[finger_dofs]).max())
-    elif not (math.isfinite(joint_stiffness) and joint_stiffness >= 0):
+        stiffness = _servo_stiffness(hand, q, grasp.contacts.points, forces)
+    elif math.isfinite(joint_stiffness) and joint_stiffness >= 0:
+        stiffness = np.full(len(hand.joint_names), float(joint_stiffness))
+    else:
         raise GraspError(f"joint_stiffness must be finite and >= 0, got {joint_stiffness}")
 
     pieces, decomposition_label = _convex_pieces(mesh, decomposition)
     sim = _build(hand, pieces, mass, com_local, inertia, pose, q, mu_tips, gravity_vector, timestep,
-                 float(joint_stiffness))
+                 stiffness, hand_collision == "tips")
     model, data = sim.model, sim.data
     data.qpos[sim.qpos_of] = q
     mujoco.mj_kinematics(model, data)
@@ -656,7 +682,7 @@ def simulate_hold(
         initial_penetration=initial,
         torques=applied,
         torque_clipped=clipped,
-        joint_stiffness=float(joint_stiffness),
+        joint_stiffness=stiffness,
         intensity=None if intensity is None else float(intensity),
         max_penetration_mm=depth * 1e3,
         time_held=time_held,
@@ -687,4 +713,19 @@ def _intensity_torques(hand, grasp, q, intensity, weight, com) -> np.ndarray:
                          f"{reference.reason}")
     wrench = np.concatenate([weight, np.cross(com, weight)])
     forces = reference.forces(wrench, intensity)
-    return np.asarray(hand.joint_torques(q, grasp.contacts.points, forces), dtype=float)
+    return np.asarray(hand.joint_torques(q, grasp.contacts.points, forces), dtype=float), forces
+
+
+def _servo_stiffness(hand, q, points, forces) -> np.ndarray:
+    r"""Joint stiffness ``(nv,)`` that gives each fingertip about ``k_i = c |f_i|`` of Cartesian stiffness.
+
+    The diagonal of :math:`J_i^T k_i J_i` for finger ``i``'s joints, with
+    ``c = _TIP_STIFFNESS_PER_NEWTON``; zero for the other joints.
+    """
+    stiffness = np.zeros(len(hand.joint_names))
+    jacobians = hand.contact_jacobians(q, points)
+    for i, name in enumerate(hand.grasping_fingers[:3]):
+        dofs = hand.finger_dofs(name)
+        k_tip = _TIP_STIFFNESS_PER_NEWTON * float(np.linalg.norm(forces[i]))
+        stiffness[dofs] = k_tip * (np.asarray(jacobians[i])[:, dofs] ** 2).sum(axis=0)
+    return stiffness

@@ -108,7 +108,7 @@ def test_mujoco_model_matches_pinocchio(hand, sphere, grasps):
     pieces, _ = sim._convex_pieces(sphere, "auto")
     com, inertia = sim._object_inertia(sphere, MASS)
     model = sim._build(hand, pieces, MASS, com, inertia, grasp.object_pose, grasp.q, np.full(3, MU),
-                       GRAVITY, 5e-4, 0.0)
+                       GRAVITY, 5e-4, np.zeros(hand.nv))
     rng = np.random.default_rng(3)
     for _ in range(5):
         q = rng.uniform(hand.lower, hand.upper)
