@@ -40,8 +40,10 @@ common sign), so the incentre solves ``sign(s_k) (m_k . x - c_k) = rho`` for all
           x = \frac{\sum_k \operatorname{sign}(s_k)\, N_k}{\sum_k |s_k|},
 
 where ``N_k`` is the Cramer numerator of the intersection of the shifted lines
-``m_i . x = c_i + sign(s_i) rho`` (``i != k``), which equals ``s_k x``. Nothing divides by a
-vertex's distance, so the formula has no 0/0 and its limits are the degenerate answers:
+``m_i . x = c_i + sign(s_i) rho`` (``i != k``), which equals ``s_k x``. For a proper triangle
+this is the textbook incentre ``sum_k |s_k| V_k / sum_k |s_k|`` (vertices ``V_k`` weighted by
+the sines of their angles, i.e. by the opposite sides). Nothing divides by a vertex's distance,
+so the formula has no 0/0 and its limits are the degenerate answers:
 
 * concurrent lines (a sphere): ``rho = 0`` and ``x`` is the common point;
 * two parallel lines ``i, j`` (``s_k = 0``): ``|rho|`` is half the strip's width and ``x`` lies
@@ -341,10 +343,12 @@ def incircle_grasp(contacts: Contacts) -> IncircleGrasp:
     if total <= 2.0 * _TOL:
         return _without_force(contacts, _PARALLEL, r, mu, normal=normal)
 
-    sign = tuple(1.0 if v > 0.0 else -1.0 if v < 0.0 else 0.0 for v in s)
+    s0, s1, s2 = s
+    sign = (1.0 if s0 > 0.0 else -1.0 if s0 < 0.0 else 0.0, 1.0 if s1 > 0.0 else -1.0 if s1 < 0.0 else 0.0,
+            1.0 if s2 > 0.0 else -1.0 if s2 < 0.0 else 0.0)
     x, y, rho = _incentre(tri, m, s, sign, sign, total)
     beta = _barycentric(tri, x, y)
-    for k in range(3):
+    for k in range(3) if min(abs(s0), abs(s1), abs(s2)) <= _TOL else ():
         if abs(s[k]) <= _TOL:
             # Two parallel lines: keep the half-strip circle with the larger smallest coordinate.
             side = list(sign)

@@ -66,6 +66,8 @@ def classical_incentre(contacts):
         vertices.append(P[i] + t[0] * D[i])
     V = np.array(vertices)
     sides = np.array([np.linalg.norm(V[1] - V[2]), np.linalg.norm(V[2] - V[0]), np.linalg.norm(V[0] - V[1])])
+    if sides.sum() <= 1e-6 * np.ptp(p, axis=0).max():
+        return V.mean(axis=0) @ np.array([u, v]) + p[0]  # (nearly) concurrent: the formula is 0/0
     x = sides @ V / sides.sum()
     return p[0] + x[0] * u + x[1] * v
 
