@@ -5,6 +5,9 @@ Run ``python -m benchmarks.bench_hand``. Rows:
 * ``hot path``: at a new configuration every call (no cache hit), forward kinematics and the
   three contact Jacobians (``contact_jacobians``) then the joint torques
   ``g(q) + sum J_i^T f_i`` (``joint_torques``). Target <= 20 us.
+* ``of which Pinocchio passes alone``: ``computeJointJacobians`` and ``computeGeneralizedGravity``
+  alone, the floor of the hot path; the rest is a dozen small NumPy calls (about 1 us each on
+  a 2-core VM).
 * ``fingertips``: ``fingertip_positions`` at a new configuration.
 * ``IK``: ``solve_ik`` for one three-finger grasp, targets from forward kinematics of random
   in-limit configurations, from the default start. Target <= 2 ms.
@@ -15,6 +18,7 @@ from __future__ import annotations
 import itertools
 
 import numpy as np
+import pinocchio as pin
 
 from benchmarks.timing import format_row, median_time
 from graspopt import load_hand
@@ -41,6 +45,14 @@ def bench(name: str) -> list[str]:
     def tips():
         hand.fingertip_positions(next(cycle))
 
+    # The floor under the hot path: Pinocchio's two passes alone, no Python around them.
+    model, data = hand.model, hand.model.createData()
+
+    def passes():
+        q = next(cycle)
+        pin.computeJointJacobians(model, data, q)
+        pin.computeGeneralizedGravity(model, data, q)
+
     radii = np.array([hand.fingers[f].tip_radius for f in hand.grasping_fingers])
     grasps = []
     for q in configs[:64]:
@@ -55,6 +67,7 @@ def bench(name: str) -> list[str]:
 
     return [
         format_row(f"{name}: FK + 3 contact Jacobians + torques", median_time(hot, 2000), HOT_TARGET),
+        format_row(f"{name}:   of which Pinocchio passes alone", median_time(passes, 2000)),
         format_row(f"{name}: fingertip positions", median_time(tips, 2000)),
         format_row(f"{name}: IK, three-finger grasp ({sum(solved)}/{len(solved)} solved)",
                    median_time(ik, 128, warmup=4), IK_TARGET),

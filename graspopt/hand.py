@@ -284,7 +284,7 @@ class Hand:
         self._J = self._data.J
         self._tips = None  # (n, 3) tip centres there, computed on demand
         self._jac_key = None  # points.tobytes() of the cached contact Jacobians
-        self._jac = None  # (3n, nv) contact Jacobians at (q, points)
+        self._jac = None  # (3n, nv) stacked contact Jacobians at (q, points)
         self._seeds = None  # IK seed table, built on first use
 
     # ---------------------------------------------------------------- construction
@@ -513,7 +513,7 @@ class Hand:
         return p
 
     def _contact_jacobian_stack(self, q, points) -> np.ndarray:
-        """Read-only ``(n, 3, nv)`` contact Jacobians at ``points`` and the q of the last
+        """Read-only ``(3n, nv)`` stacked contact Jacobians at ``points`` and the q of the last
         :meth:`_update` (``q`` only for error messages), cached."""
         p = points
         if not (type(p) is np.ndarray and p.dtype is _F64 and p.shape == self._points_shape):
@@ -525,7 +525,6 @@ class Hand:
             # One reduction checks q and points: a NaN or inf in either reaches every entry.
             if not math.isfinite(np.dot(jac.ravel(), self._ones)):
                 self._diagnose("contact Jacobians", q, points=points)
-            jac = jac.reshape(self._jac_shape)
             jac.setflags(write=False)
             self._jac, self._jac_key = jac, key
         return self._jac
@@ -553,7 +552,7 @@ class Hand:
             (copy one to modify it).
         """
         q = self._update(q, checked=False)
-        return list(self._contact_jacobian_stack(q, points))
+        return list(self._contact_jacobian_stack(q, points).reshape(self._jac_shape))
 
     def gravity_torques(self, q) -> np.ndarray:
         """Generalized gravity ``g(q)``, ``(nv,) float``: the torques that hold the hand still."""
@@ -566,7 +565,7 @@ class Hand:
         f = forces
         if not (type(f) is np.ndarray and f.dtype is _F64 and f.shape == self._points_shape):
             f = self._points(forces, "forces")
-        return np.dot(f.ravel(), J.reshape(-1, self.nv))
+        return np.dot(f.ravel(), J)
 
     def joint_torques(self, q, points, forces) -> np.ndarray:
         r"""Joint torques :math:`\tau = g(q) + \sum_i J_i(q, p_i)^T f_i`, ``(nv,) float``.
@@ -665,13 +664,13 @@ class Hand:
         attempt = np.zeros(n, dtype=int)
         it = np.zeros(n, dtype=int)
         active = np.ones(n, dtype=bool)
-        lo, hi = self.lower, self.upper
+        bounds = [(self.lower[d], self.upper[d], np.eye(d.size)) for d in self._finger_dofs]
         while active.any():
             pin.computeJointJacobians(model, data, q)
             for i in np.flatnonzero(active):
                 fid, dofs = self._tip_ids[i], self._finger_dofs[i]
                 err = targets[i] - pin.updateFramePlacement(model, data, fid).translation
-                e = float(np.linalg.norm(err))
+                e = math.sqrt(np.dot(err, err))
                 if e < best_err[i]:
                     best_err[i] = e
                     best_q[dofs] = q[dofs]
@@ -688,16 +687,20 @@ class Hand:
                     continue
                 prev_err[i] = e
                 J = pin.getFrameJacobian(model, data, fid, self._lwa)[:3, dofs]
-                damping = (e * e + 1e-9) * np.eye(len(dofs))
+                lo, hi, eye = bounds[i]
+                damping = (e * e + 1e-9) * eye
                 step = np.linalg.solve(J.T @ J + damping, J.T @ err)
                 qi = q[dofs]
-                # Joints at a limit that the step pushes further out are frozen and the step is
-                # recomputed with the others (an active set), so clipping does not stall it.
-                blocked = ((qi <= lo[dofs]) & (step < 0)) | ((qi >= hi[dofs]) & (step > 0))
-                if blocked.any():
-                    J = J * ~blocked
-                    step = np.linalg.solve(J.T @ J + damping, J.T @ err) * ~blocked
-                q[dofs] = np.clip(qi + step, lo[dofs], hi[dofs])
+                new = qi + step
+                if (new < lo).any() or (new > hi).any():
+                    # Joints at a limit that the step pushes further out are frozen and the step
+                    # recomputed with the others (an active set), so clipping does not stall it.
+                    blocked = ((qi <= lo) & (step < 0)) | ((qi >= hi) & (step > 0))
+                    if blocked.any():
+                        J = J * ~blocked
+                        step = np.linalg.solve(J.T @ J + damping, J.T @ err) * ~blocked
+                    new = np.clip(qi + step, lo, hi)
+                q[dofs] = new
         self._invalidate()
         residual = float(best_err.max())
         return best_q, bool(residual <= tol), residual
@@ -742,7 +745,7 @@ class Hand:
         a = self._points(normals, "normals")
         friction = friction_interval(fm, d, a, mu)
         self._update(q)
-        loaded = np.flatnonzero(np.any(self._contact_jacobian_stack(q, p) != 0.0, axis=(0, 1)))
+        loaded = np.flatnonzero(np.any(self._contact_jacobian_stack(q, p) != 0.0, axis=0))
         dofs = np.union1d(self._finger_dof_union, loaded)
         tau0 = self.gravity_torques(q) + self._force_torques(q, p, fm)
         tau1 = self._force_torques(q, p, d)
