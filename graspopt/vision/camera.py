@@ -23,7 +23,8 @@ def as_pose(pose, field: str = "pose") -> np.ndarray:
     if T.shape != (4, 4) or not np.all(np.isfinite(T)):
         raise GraspError(f"{field} must be a finite (4, 4) transform, got shape {T.shape}")
     R = T[:3, :3]
-    orthonormal = np.abs(R.T @ R - np.eye(3)).max() < 1e-6 and np.linalg.det(R) > 0
+    det = float(np.dot(np.cross(R[0], R[1]), R[2]))
+    orthonormal = det > 0 and np.abs(R.T @ R - np.eye(3)).max() < 1e-6
     if not orthonormal or np.abs(T[3] - [0.0, 0.0, 0.0, 1.0]).max() > 1e-12:
         raise GraspError(f"{field} is not a rigid transform (rotation not orthonormal or bad last row)")
     return T

@@ -36,7 +36,9 @@ camera meets the surface at a grazing angle.
 
 from __future__ import annotations
 
+import math
 import warnings
+import weakref
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -159,6 +161,22 @@ class RayCaster:
         return points, distance
 
 
+_CASTERS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+
+
+def ray_caster(mesh) -> RayCaster:
+    """The :class:`RayCaster` of a mesh, checked (:func:`graspopt.objects.check_mesh`) and built once
+    per version of the mesh's data and ray backend, so repeated measurements skip both."""
+    key = (hash(mesh), id(mesh.ray))
+    cached = _CASTERS.get(mesh)
+    if cached is not None and cached[0] == key:
+        return cached[1]
+    check_mesh(mesh)
+    caster = RayCaster(mesh)
+    _CASTERS[mesh] = (key, caster)
+    return caster
+
+
 def _rng(rng) -> np.random.Generator:
     return rng if isinstance(rng, np.random.Generator) else np.random.default_rng(rng)
 
@@ -193,53 +211,50 @@ def _stripe_fit(u, w, sens, noise_px, window, abs_tol, min_points, grazing):
         ``edge``.
     """
 
-    def enough(x):
+    def failed(why, rms=np.nan, n_used=0):
+        return np.nan, np.nan, np.nan, np.nan, rms, n_used, why
+
+    def too_few(x):
         left, right = np.count_nonzero(x < 0), np.count_nonzero(x > 0)
-        if len(x) < min_points or min(left, right) < 3 or min(-x.min(), x.max()) < 0.5 * window:
-            return (
-                f"too_few_points: {left} + {right} seen points within {window * 1e3:.1f} mm of the crossing, "
-                f"covering {x.min(initial=0) * 1e3:.2f} to {x.max(initial=0) * 1e3:.2f} mm"
-            )
-        return ""
+        if len(x) >= min_points and min(left, right) >= 3 and min(-x.min(), x.max()) >= 0.5 * window:
+            return ""
+        return (
+            f"too_few_points: {left} + {right} seen points within {window * 1e3:.1f} mm of the crossing, "
+            f"covering {x.min(initial=0) * 1e3:.2f} to {x.max(initial=0) * 1e3:.2f} mm"
+        )
 
     near = np.abs(u) <= window
-    if (why := enough(u[near])) != "":
-        return np.nan, np.nan, np.nan, np.nan, np.nan, 0, why
+    if why := too_few(u[near]):
+        return failed(why)
     c, _, _ = _quadratic_fit(u[near], w[near], window)
-    phi = np.arctan(c[1])
+    c = c.tolist()
+    phi = math.atan(c[1])
     if abs(phi) > grazing:  # the incidence is at least this stripe's slope angle
-        return (
-            np.nan,
-            np.nan,
-            np.nan,
-            np.nan,
-            np.nan,
-            0,
-            (
-                f"grazing: the beam meets the surface more than {np.degrees(abs(phi)):.1f} deg from its "
-                f"normal (limit {np.degrees(grazing):.1f} deg)"
-            ),
+        return failed(
+            f"grazing: the beam meets the surface more than {math.degrees(abs(phi)):.1f} deg from its "
+            f"normal (limit {math.degrees(grazing):.1f} deg)"
         )
-    cp, sp = np.cos(phi), np.sin(phi)
+    cp, sp = math.cos(phi), math.sin(phi)
     xi = cp * u + sp * (w - c[0])
-    eta = -sp * u + cp * (w - c[0])
     near = np.abs(xi) <= window
-    if (why := enough(xi[near])) != "":
-        return np.nan, np.nan, np.nan, np.nan, np.nan, 0, why
-    xi, eta, sens = xi[near], eta[near], sens[near]
+    if why := too_few(xi[near]):
+        return failed(why)
+    xi, eta, sens = xi[near], (cp * (w - c[0]) - sp * u)[near], sens[near]
     e, res, AtA_inv = _quadratic_fit(xi, eta, window)
-    rms = float(np.sqrt(res @ res / len(res)))
+    e = e.tolist()
+    rms = math.sqrt(res @ res / len(res))
     # Predicted residual std of each point: the pixel noise mapped through the triangulation onto
     # eta - eta'(xi) xi, the curve's residual direction (first order).
     slope = e[1] + 2.0 * e[2] * xi
-    d_xi = cp * sens[:, 0, :] + sp * sens[:, 1, :]
-    d_eta = -sp * sens[:, 0, :] + cp * sens[:, 1, :]
-    g = d_eta - slope[:, None] * d_xi
+    g = (cp * sens[:, 1, :] - sp * sens[:, 0, :]) - slope[:, None] * (cp * sens[:, 0, :] + sp * sens[:, 1, :])
     sigma2 = noise_px**2 * np.einsum("ij,ij->i", g, g)
-    sigma_rms = float(np.sqrt(sigma2.mean()))
-    if rms > 1.5 * sigma_rms + abs_tol or np.abs(res).max() > 5.0 * np.sqrt(sigma2.max()) + 3 * abs_tol:
-        why = f"edge: fit residual {rms * 1e6:.1f} um RMS, the noise explains {sigma_rms * 1e6:.1f} um"
-        return np.nan, np.nan, np.nan, np.nan, rms, len(res), why
+    sigma_rms = math.sqrt(sigma2.mean())
+    if rms > 1.5 * sigma_rms + abs_tol or np.abs(res).max() > 5.0 * math.sqrt(sigma2.max()) + 3 * abs_tol:
+        return failed(
+            f"edge: fit residual {rms * 1e6:.1f} um RMS, the noise explains {sigma_rms * 1e6:.1f} um",
+            rms,
+            len(res),
+        )
     var = max(float(res @ res) / max(len(res) - 3, 1), sigma_rms**2)
     # The crossing is where the curve meets the laser axis u = xi cos(phi) - eta sin(phi) = 0:
     # xi = eta tan(phi), a fixed point that converges at once since eta and e1 are small.
@@ -247,11 +262,11 @@ def _stripe_fit(u, w, sens, noise_px, window, abs_tol, min_points, grazing):
     for _ in range(4):
         xi0 = (e[0] + e[1] * xi0 + e[2] * xi0**2) * sp / cp
     eta0 = e[0] + e[1] * xi0 + e[2] * xi0**2
-    psi = phi + np.arctan(e[1] + 2.0 * e[2] * xi0)  # tangent angle in the (u, w) plane
+    psi = phi + math.atan(e[1] + 2.0 * e[2] * xi0)  # tangent angle in the (u, w) plane
     range_k = c[0] + sp * xi0 + cp * eta0
     var_range = var * AtA_inv[0, 0] / cp**2
-    var_slope = var * AtA_inv[1, 1] / np.cos(psi) ** 4
-    return float(range_k), float(np.tan(psi)), var_range, var_slope, rms, len(res), ""
+    var_slope = var * AtA_inv[1, 1] / math.cos(psi) ** 4
+    return float(range_k), math.tan(psi), var_range, var_slope, rms, len(res), ""
 
 
 def measure_cross(
@@ -312,7 +327,7 @@ def measure_cross(
     CrossMeasurement
         ``valid=False`` with a ``reason`` (see :data:`REASONS`) instead of any doubtful answer.
     """
-    check_mesh(mesh)
+    caster = ray_caster(mesh)
     T_L = as_pose(laser_pose, "laser_pose")
     T_C = as_pose(camera_pose, "camera_pose")
     camera = Camera.default() if camera is None else camera
@@ -332,13 +347,12 @@ def measure_cross(
     ex, ey, ez = R_L.T
 
     # 1. Light: two fans of rays; ray `centre` of stripe x (and of stripe y) is the laser axis.
-    half_tan = np.tan(np.radians(fan_deg))
+    half_tan = math.tan(math.radians(fan_deg))
     n_rays = int(np.clip(2.0 * half_tan * max(camera.fx, camera.fy), 20, 400)) // 2 * 2 + 1
     centre = n_rays // 2
     t = np.linspace(-half_tan, half_tan, n_rays)[:, None]
     dirs = np.concatenate([ez + t * ex, ez + t * ey])
     dirs /= np.linalg.norm(dirs, axis=1, keepdims=True)
-    caster = RayCaster(mesh)
     lit, _ = caster.first_hits(np.broadcast_to(o, dirs.shape).copy(), dirs)
     if not np.isfinite(lit[centre, 0]):
         return _invalid("missed: the laser axis does not hit the object")
@@ -374,12 +388,12 @@ def measure_cross(
     n_plane = np.where((which == 0)[:, None], ey, ex)  # stripe x: x-z plane, normal y_L
     nd = np.einsum("ij,ij->i", d, n_plane)
     sin_tri = np.abs(nd) / np.linalg.norm(d, axis=1)
-    if sin_tri[k_centre] < np.sin(np.radians(min_triangulation_deg)):
+    if sin_tri[k_centre] < math.sin(math.radians(min_triangulation_deg)):
         return _invalid(
             f"no_baseline: the camera sees the crossing within {min_triangulation_deg} deg of a light "
             "plane; triangulation is ill-conditioned"
         )
-    keep = sin_tri >= np.sin(np.radians(min_triangulation_deg))
+    keep = sin_tri >= math.sin(math.radians(min_triangulation_deg))
     d, nd, n_plane, which = d[keep], nd[keep], n_plane[keep], which[keep]
     scale = (n_plane @ (o - c)) / nd
     pts = c + scale[:, None] * d
@@ -404,7 +418,7 @@ def measure_cross(
             window,
             abs_tol,
             min_points,
-            np.radians(grazing_deg),
+            math.radians(grazing_deg),
         )
         if fit[-1]:
             head, detail = fit[-1].split(": ", 1)
@@ -443,14 +457,14 @@ def measure_cross(
         "view_angle": view_angle,
         "n_points": (n_a, n_b),
     }
-    if angle_std > np.radians(max_angle_std_deg):
+    if angle_std > math.radians(max_angle_std_deg):
         return _invalid(
             f"uncertain: the normal's standard deviation {np.degrees(angle_std):.2f} deg exceeds "
             f"{max_angle_std_deg} deg",
             stripes=stripes,
             **known,
         )
-    limit = np.radians(grazing_deg)
+    limit = math.radians(grazing_deg)
     for angle, what in ((incidence, "the beam meets"), (view_angle, "the camera sees")):
         if angle > limit:
             return _invalid(

@@ -1,0 +1,174 @@
+"""Cross-laser sensor: measurement time, and depth noise against the triangulation model.
+
+Run ``python -m benchmarks.bench_vision``. Two tables:
+
+1. Timings (medians, ``benchmarks.timing``): one cross measurement on a 5120-face sphere at
+   100 mm, noise-free and with 0.2 px noise (target <= 2 ms with embreex); the same through the
+   paper hand's kinematics; aiming the sensing fingers; a 36-point ICP posture estimate.
+2. Depth noise: a flat face seen head-on at range ``z`` with the camera ``b`` from the laser
+   (``rig_poses``: on the diagonal, so ``b / sqrt(2)`` perpendicular to each light plane), 0.2 px
+   stripe-centre noise. Per stripe point, the depth error along the beam is compared with the
+   triangulation model ``sigma_z = z^2 sigma_px / (f b_perp)``; the cross's fitted range (which
+   averages the stripe points near the crossing) and its reported ``range_std`` are shown too, as
+   is the RMS normal error against ``angle_std``. Log-log slopes of the per-point std against
+   ``z`` and ``b`` should be near 2 and -1.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from benchmarks.timing import format_row, median_time
+from graspopt import aim_sensors, estimate_pose, load_hand, load_object, measure_cross, measure_with_hand
+from graspopt.vision import Camera, RayCaster, measurements_to_arrays, rig_poses, ring_scan
+
+MEASURE_TARGET = 2e-3
+SIGMA_PX = 0.2
+RANGES = (0.05, 0.075, 0.1, 0.15)
+BASELINES = (0.015, 0.025, 0.04, 0.06)
+REPEATS = 150
+
+
+def timings() -> list[str]:
+    sphere = load_object("sphere", subdivisions=4)
+    laser, cam = rig_poses([0.0, 0.0, 0.03], [0.3, 0.2, -1.0], 0.1, 0.05)
+    assert measure_cross(sphere, laser, cam).valid
+    rng = np.random.default_rng(0)
+    rows = [
+        format_row(
+            "measure_cross, sphere 5120 faces, noise-free",
+            median_time(lambda: measure_cross(sphere, laser, cam)),
+            MEASURE_TARGET,
+        ),
+        format_row(
+            "measure_cross, sphere 5120 faces, 0.2 px noise",
+            median_time(lambda: measure_cross(sphere, laser, cam, noise_px=0.2, rng=rng)),
+            MEASURE_TARGET,
+        ),
+    ]
+    hand = load_hand("paper")
+    centre = np.array([0.0, 0.0, hand.frame_pose(hand.neutral(), "laser")[2, 3]])
+    box = load_object("box", extents=(0.03, 0.03, 0.03))
+    box.apply_translation(centre)
+    caster = RayCaster(box)
+    aimed = None
+    for az in np.radians(np.arange(0.0, 360.0, 30.0)):
+        for el in np.radians([20.0, -20.0, 0.0]):
+            out = np.array([np.cos(el) * np.cos(az), np.cos(el) * np.sin(az), np.sin(el)])
+            target = caster.first_hits((centre + 0.2 * out)[None], (-out)[None])[0][0]
+            q, ok, _ = aim_sensors(hand, target, box)
+            if ok:
+                aimed = (target, q)
+                break
+        if aimed:
+            break
+    if aimed:
+        target, q = aimed
+        rows.append(
+            format_row(
+                "measure_with_hand, paper hand, 0.2 px",
+                median_time(lambda: measure_with_hand(hand, q, box, rng=rng)),
+                MEASURE_TARGET,
+            )
+        )
+        rows.append(
+            format_row(
+                "aim_sensors, paper hand, box target",
+                median_time(lambda: aim_sensors(hand, target, box), 5, warmup=1),
+            )
+        )
+    else:
+        rows.append("| paper hand: no box target could be aimed (see aim_sensors reasons) |")
+    held = load_object("random/007")
+    points, normals = measurements_to_arrays(ring_scan(held, distance=0.1, elevations_deg=(-40, 40)))
+    model = load_object("random/007")
+    rows.append(
+        format_row(
+            f"estimate_pose, random/007, {len(points)} points",
+            median_time(lambda: estimate_pose(model, points + 0.002, normals), 20, warmup=2),
+        )
+    )
+    return rows
+
+
+def depth_noise() -> tuple[list[str], np.ndarray]:
+    box = load_object("box", extents=(0.06, 0.05, 0.04))
+    target = np.array([0.03, 0.0, 0.0])
+    f = Camera.default().fx
+    rng = np.random.default_rng(1)
+    rows = [
+        "| range mm | baseline mm | valid | point std um | model um | ratio | geometric um | ratio "
+        "| range std um | reported um | normal RMS deg | angle_std deg |",
+        "|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
+    ]
+    stats = []
+    for z in RANGES:
+        for b in BASELINES:
+            laser, cam = rig_poses(target, [-1.0, 0.0, 0.0], z, b)
+            runs = [measure_cross(box, laser, cam, noise_px=SIGMA_PX, rng=rng) for _ in range(REPEATS)]
+            o, beam = laser[:3, 3], laser[:3, 2]
+            # The face is perpendicular to the beam: every stripe point's true depth is z. Stripes
+            # are kept by measurements rejected as too uncertain, so every row has its point noise.
+            depth_err = np.concatenate([(s - o) @ beam - z for m in runs for s in m.stripes])
+            if len(depth_err) < 100:
+                rows.append(f"| {z * 1e3:.0f} | {b * 1e3:.0f} | 0 | {runs[0].reason.split(':')[0]} |")
+                continue
+            point_std = float(np.std(depth_err))
+            b_perp = b / np.sqrt(2.0)
+            model = z**2 * SIGMA_PX / (f * b_perp)
+            # Without the small-angle approximation: a pixel error sigma / f turns the line of sight
+            # (length d) by that angle, its intersection with the light plane slides along the line
+            # of sight by d (sigma / f) / sin(alpha) (alpha: sight to plane), of which the component
+            # along the beam is the cosine of the angle between sight and beam.
+            sight = target - cam[:3, 3]
+            d = np.linalg.norm(sight)
+            sin_alpha = abs(sight @ laser[:3, 1]) / d
+            geometric = d * SIGMA_PX / f / sin_alpha * abs(sight @ beam) / d
+            valid = [m for m in runs if m.valid]
+            stats.append((z, b, point_std))
+            row = (
+                f"| {z * 1e3:.0f} | {b * 1e3:.0f} | {len(valid)} | {point_std * 1e6:.1f} | "
+                f"{model * 1e6:.1f} | {point_std / model:.2f} | {geometric * 1e6:.1f} | "
+                f"{point_std / geometric:.2f} |"
+            )
+            if valid:
+                ranges = np.array([m.range for m in valid])
+                normal_err = np.array([np.arccos(np.clip(m.normal @ [-1.0, 0.0, 0.0], -1, 1)) for m in valid])
+                row += (
+                    f" {np.std(ranges) * 1e6:.2f} | {np.median([m.range_std for m in valid]) * 1e6:.2f} | "
+                    f"{np.degrees(np.sqrt(np.mean(normal_err**2))):.3f} | "
+                    f"{np.degrees(np.median([m.angle_std for m in valid])):.3f} |"
+                )
+            else:
+                row += " - | - | - | - |"
+            rows.append(row)
+    return rows, np.array(stats)
+
+
+def main() -> None:
+    import os
+
+    import trimesh
+
+    print(
+        f"embreex: {trimesh.ray.has_embree}; load average {os.getloadavg()[0]:.2f} on {os.cpu_count()} cores"
+    )
+    print("| what | median | target |")
+    for row in timings():
+        print(row)
+    rows, stats = depth_noise()
+    print(f"\nDepth noise, {SIGMA_PX} px stripe-centre noise, {REPEATS} measurements per row, f = 500 px")
+    for row in rows:
+        print(row)
+    # Log-log slopes, std ~ z^p b^q, over the rows where the small-angle model holds (b <= z / 2).
+    small = stats[stats[:, 1] <= stats[:, 0] / 2]
+    A = np.column_stack([np.ones(len(small)), np.log(small[:, 0]), np.log(small[:, 1])])
+    coef, *_ = np.linalg.lstsq(A, np.log(small[:, 2]), rcond=None)
+    print(
+        f"\nfit over the {len(small)} rows with b <= z/2: point std ~ z^{coef[1]:.2f} b^{coef[2]:.2f}"
+        "   (triangulation model: z^2 b^-1)"
+    )
+
+
+if __name__ == "__main__":
+    main()
