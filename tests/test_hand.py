@@ -29,10 +29,9 @@ def paper():
     return load_hand("paper")
 
 
-def random_q(hand, rng, margin=0.0):
-    """A uniform configuration within the limits, ``margin`` (a fraction of each range) inside."""
-    span = hand.upper - hand.lower
-    return hand.lower + span * (margin + (1 - 2 * margin) * rng.random(hand.nq))
+def random_q(hand, rng):
+    """A uniform configuration within the joint limits."""
+    return hand.lower + (hand.upper - hand.lower) * rng.random(hand.nq)
 
 
 def point_on_tips(hand, q, rng, spread=0.006):
@@ -228,9 +227,8 @@ def test_ik_reaches_reachable_targets_within_limits(hand):
     rng = np.random.default_rng(5)
     radii = np.array([hand.fingers[f].tip_radius for f in hand.grasping_fingers])
     failures = 0
-    for _ in range(12):
-        # Targets on the very edge of the workspace (joints at a limit) can need more restarts.
-        q_true = random_q(hand, rng, margin=0.05)
+    for _ in range(20):
+        q_true = random_q(hand, rng)
         centres = hand.fingertip_positions(q_true)
         normals = rng.normal(size=centres.shape)
         normals /= np.linalg.norm(normals, axis=1, keepdims=True)
