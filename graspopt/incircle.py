@@ -63,6 +63,7 @@ from __future__ import annotations
 import math
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
+from math import atan, atan2, cos, hypot, sqrt
 
 import numpy as np
 
@@ -314,11 +315,11 @@ def incircle_grasp(contacts: Contacts) -> IncircleGrasp:
         k = 0 if sq[0] <= tiny2 else 1 if sq[1] <= tiny2 else 2
         return _without_force(contacts, _COINCIDENT + k, r, mu)
     nx, ny, nz = dy12 * dz13 - dz12 * dy13, dz12 * dx13 - dx12 * dz13, dx12 * dy13 - dy12 * dx13
-    area2 = math.sqrt(nx * nx + ny * ny + nz * nz)
+    area2 = sqrt(nx * nx + ny * ny + nz * nz)
     if area2 <= _TOL * longest2:
         return _without_force(contacts, _COLLINEAR, r, mu)
     nx, ny, nz = nx / area2, ny / area2, nz / area2
-    len12 = math.sqrt(sq[0])
+    len12 = sqrt(sq[0])
     ux, uy, uz = dx12 / len12, dy12 / len12, dz12 / len12
     vx, vy, vz = ny * uz - nz * uy, nz * ux - nx * uz, nx * uy - ny * ux
     normal = (nx, ny, nz)
@@ -326,10 +327,8 @@ def incircle_grasp(contacts: Contacts) -> IncircleGrasp:
     # Plane coordinates with r_1 at the origin; b: in-plane normals, m: unit normals of the lines.
     qx, qy = dx13 * ux + dy13 * uy + dz13 * uz, dx13 * vx + dy13 * vy + dz13 * vz
     tri = (len12, qx, qy)
-    hypot = math.hypot
     b, m, off = [], [], []
-    for i in range(3):
-        ax, ay, az = a[i]
+    for i, (ax, ay, az) in enumerate(a):
         bx, by = ax * ux + ay * uy + az * uz, ax * vx + ay * vy + az * vz
         bn = hypot(bx, by)
         if bn <= _TOL:
@@ -366,38 +365,37 @@ def incircle_grasp(contacts: Contacts) -> IncircleGrasp:
     vec = ((x, y), (x - len12, y), (x - qx, y - qy))
     dist = (hypot(x, y), hypot(x - len12, y), hypot(x - qx, y - qy))
     scale = max(abs(beta[0]) * dist[0], abs(beta[1]) * dist[1], abs(beta[2]) * dist[2])
-    if scale <= _TOL * math.sqrt(longest2):
+    if scale <= _TOL * sqrt(longest2):
         at = max(range(3), key=beta.__getitem__)
         return _without_force(contacts, _AT_CONTACT + at, r, mu, centre, abs(rho), normal, beta)
 
     directions, internal, margins = [], [], []
     pulls = outside = -1
     gx, gy, gz = centre
-    for i in range(3):
-        di = dist[i]
-        rx, ry, rz = r[i]
+    for i, di, (rx, ry, rz), bi, mui, (bx, by), (dx, dy), ai_n in zip(
+        range(3), dist, r, beta, mu, b, vec, off, strict=True
+    ):
         e0, e1, e2 = (gx - rx) / di, (gy - ry) / di, (gz - rz) / di
         directions += (e0, e1, e2)
-        w = beta[i] * di / scale  # signed magnitude of f_gi
+        w = bi * di / scale  # signed magnitude of f_gi
         internal += (w * e0, w * e1, w * e2)
-        half_angle = math.atan(mu[i])
+        half_angle = atan(mui)
         if abs(w) <= _ZERO_FORCE:
             margins.append(half_angle)
             continue
         # The force points along sign(beta_i) e_iG. With a = b_x u + b_y v + a_n n and e in the
         # plane: a . e = b . e_2d and ||a x e||^2 = (b x e_2d)^2 + a_n^2.
-        (bx, by), (dx, dy) = b[i], vec[i]
-        cos = (bx * dx + by * dy) / di
+        cosine = (bx * dx + by * dy) / di
         if w < 0.0:
-            cos = -cos
+            cosine = -cosine
             if pulls < 0:
                 pulls = i
-        margins.append(half_angle - math.atan2(hypot((bx * dy - by * dx) / di, off[i]), cos))
-        if cos < math.cos(half_angle) - _CONE_SLACK and outside < 0:
+        margins.append(half_angle - atan2(hypot((bx * dy - by * dx) / di, ai_n), cosine))
+        if cosine < cos(half_angle) - _CONE_SLACK and outside < 0:
             outside = i
     code = _PULLS + pulls if pulls >= 0 else _OUTSIDE_CONE + outside if outside >= 0 else 0
-    edges = (beta[0] * beta[1] * len12 / scale, beta[1] * beta[2] * math.sqrt(sq[1]) / scale,
-             beta[0] * beta[2] * math.sqrt(sq[2]) / scale)
+    edges = (beta[0] * beta[1] * len12 / scale, beta[1] * beta[2] * sqrt(sq[1]) / scale,
+             beta[0] * beta[2] * sqrt(sq[2]) / scale)
     flat = [*centre, *directions, *internal, *edges, *normal, *beta, *margins]
     return _result(contacts, code, abs(rho), flat)
 
