@@ -107,7 +107,8 @@ class Interval:
                 " (give torque limits to bound g from above)"
             )
         if policy == "max":
-            return float(max(safety * self.hi, self.lo))
+            # min(..., hi): for hi < 0, safety * hi would lie above hi, outside the interval.
+            return float(min(max(safety * self.hi, self.lo), self.hi))
         if policy == "mid":
             return float(0.5 * (self.lo + self.hi))
         return float(self.lo)

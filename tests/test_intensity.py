@@ -171,6 +171,12 @@ def test_choose_policies():
     assert iv.choose("mid") == pytest.approx(3.0)
     assert iv.choose("min") == pytest.approx(1.0)
     assert Interval(2.0, math.inf, "x").choose("min") == 2.0
+    # Every policy stays inside the interval, negative bounds included.
+    for lo, hi in ((-5.0, -2.0), (-math.inf, -1.0), (-3.0, 4.0), (0.5, 0.6)):
+        for policy in ("max", "mid", "min"):
+            if policy != "max" and not math.isfinite(lo):
+                continue
+            assert Interval(lo, hi).contains(Interval(lo, hi).choose(policy, safety=0.9))
     assert set(INTENSITY_POLICIES) == {"max", "mid", "min"}
 
 
