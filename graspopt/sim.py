@@ -213,7 +213,8 @@ def _convex_pieces(mesh, decomposition: str) -> tuple[list[tuple[np.ndarray, np.
 def _object_inertia(mesh, mass: float) -> tuple[np.ndarray, np.ndarray]:
     """Centre of mass ``(3,)`` and inertia tensor ``(3, 3)`` about it of ``mesh`` with ``mass``."""
     solid = mesh if mesh.is_watertight and mesh.volume > 0 else mesh.convex_hull
-    com = np.asarray(mesh.center_mass if mesh.is_watertight else solid.center_mass, dtype=float)
+    # The planner's load acts at mesh.center_mass: keep the same point.
+    com = np.asarray(mesh.center_mass, dtype=float)
     inertia = np.asarray(solid.moment_inertia, dtype=float) * (mass / solid.mass)
     return com, inertia
 

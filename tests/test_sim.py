@@ -202,6 +202,22 @@ def test_intensity_redrive_reproduces_the_planned_torques(hand, sphere, grasps):
     assert result.intensity == grasp.intensity
 
 
+def test_gravity_direction_turns_the_load(hand, sphere, grasps):
+    """With gravity along +x of the hand the simulator's fingertip forces push the sphere along -x."""
+    _, grasp = grasps[("sphere", "incircle")]
+    result = graspopt.simulate_hold(hand, sphere, grasp, mass=MASS, gravity_direction=(2.0, 0.0, 0.0),
+                                    record=True)
+    assert result.held, result.reason
+    weight = MASS * 9.81 * np.array([1.0, 0.0, 0.0])
+    assert np.linalg.norm(result.contact_forces.sum(axis=0) + weight) < 0.02 * MASS * 9.81
+    # The hand's own gravity changes with the direction, so the torques differ from the plan's.
+    assert not np.allclose(result.torques, grasp.torques, atol=1e-3)
+    t, position = result.trajectory[:, 0], result.trajectory[:, 1:4]
+    assert np.all(np.diff(t) > 0) and t[-1] == pytest.approx(2.1, abs=0.01)
+    # The body origin; slip_mm follows the centre of mass, a few micrometres away on this mesh.
+    assert np.linalg.norm(position - grasp.object_pose[:3, 3], axis=1).max() * 1e3 <= result.slip_mm + 0.01
+
+
 def test_infeasible_grasp_is_refused(hand, sphere, grasps):
     _, grasp = grasps[("sphere", "incircle")]
     problem = grasp.solution.problem
