@@ -279,3 +279,23 @@ def test_non_convex_mesh_is_decomposed():
     assert covered < 0.5 * (ell.convex_hull.volume + ell.volume)  # the notch stays open
     hull, hull_label = sim._convex_pieces(ell, "hull")
     assert len(hull) == 1 and hull_label == "convex hull (requested)"
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("shape", ["sphere", "box"])
+def test_planner_grasps_hold_with_fingertip_contact(hand, shape):
+    """graspopt.plan end to end: its grasps hold when only the fingertips touch the object.
+
+    ``hand_collision="tips"`` because the planner's collision check does not test the distal links
+    (they share the fingertip's joint), so some planned postures start with a distal link inside
+    the object; with every link colliding those grasps fail for that reason alone.
+    """
+    mesh = graspopt.load_object(shape)
+    planned = graspopt.plan(hand, mesh, mass=MASS, method="incircle", use_vision=False, seed=0, mu=MU,
+                            max_grasps=3)
+    assert len(planned) >= 1, planned.reason
+    for grasp in planned:
+        result = graspopt.simulate_hold(hand, mesh, grasp, mass=MASS, hand_collision="tips")
+        assert result.held, result.reason
+        scale = np.linalg.norm(grasp.forces, axis=1).max()
+        assert np.linalg.norm(result.contact_forces - grasp.forces, axis=1).max() <= 0.05 * scale
