@@ -18,6 +18,7 @@ from graspopt.vision import (
     pose_error,
     rig_poses,
     ring_scan,
+    scan_with_hand,
 )
 
 pytest.importorskip("pybullet_data")
@@ -457,3 +458,32 @@ def test_aiming_fails_with_a_reason(paper_hand):
         aim_sensors(paper_hand, [0.0, 0.0])
     with pytest.raises(GraspError, match="sensing fingers"):
         measure_with_hand(object(), paper_hand.neutral(), load_object("box"))
+
+
+def test_hand_ring_scan_recovers_the_pose_of_a_held_box(paper_hand):
+    """Fig. 7: the laser finger sweeps its ring gear, the eyed finger follows, ICP finds the pose."""
+    # Below the sensors' neutral height, so that the sweep sees the top face as well as the sides.
+    centre = np.array([0.0, 0.0, paper_hand.frame_pose(paper_hand.neutral(), "laser")[2, 3] - 0.025])
+    box = load_object("box", extents=(0.03, 0.03, 0.03))
+    true_pose = trimesh.transformations.rotation_matrix(np.radians(4.0), [0.3, -0.5, 1.0])
+    true_pose[:3, 3] = centre + np.array([0.002, -0.001, 0.002])
+    held = box.copy()
+    held.apply_transform(true_pose)
+    scan = scan_with_hand(paper_hand, held, noise_px=0.0)
+    for q, meas in scan:
+        assert np.all(q >= paper_hand.lower - 1e-12) and np.all(q <= paper_hand.upper + 1e-12)
+        if meas.valid:
+            np.testing.assert_allclose(
+                meas.point,
+                paper_hand.frame_pose(q, "laser")[:3, 3]
+                + meas.range * paper_hand.frame_pose(q, "laser")[:3, 2],
+                atol=1e-12,
+            )
+    points, normals = measurements_to_arrays(scan)
+    assert len(points) >= 12
+    expected = np.eye(4)
+    expected[:3, 3] = centre
+    est = estimate_pose(box, points, normals, initial=expected)
+    assert est.converged and est.rank == 6
+    t_err, r_err = pose_error(est.pose, true_pose)
+    assert t_err <= 1e-3 and np.degrees(r_err) <= 1.0

@@ -8,7 +8,14 @@ for estimating a grasped object's pose from measurements.
 from .aiming import aim_sensors, point_finger
 from .camera import Camera, look_at, rig_poses
 from .cross import REASONS, CrossMeasurement, RayCaster, measure_cross, measure_with_hand
-from .posture import PoseEstimate, estimate_pose, measurements_to_arrays, pose_error, ring_scan
+from .posture import (
+    PoseEstimate,
+    estimate_pose,
+    measurements_to_arrays,
+    pose_error,
+    ring_scan,
+    scan_with_hand,
+)
 
 __all__ = [
     "REASONS",
@@ -26,4 +33,5 @@ __all__ = [
     "pose_error",
     "rig_poses",
     "ring_scan",
+    "scan_with_hand",
 ]

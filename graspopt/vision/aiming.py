@@ -180,7 +180,7 @@ def aim_sensors(
     eye_dofs = np.asarray(hand.finger_dofs("eye"))
     eye_q = _eye_candidates(hand, q0, eye_dofs, eye_grid)
     eye_q.extend(point_finger(hand, q0, "eye", target)[0])
-    eye_poses = [hand.frame_pose(q, camera_frame) for q in eye_q]
+    eye_poses = np.array([hand.frame_pose(q, camera_frame) for q in eye_q])
     caster = RayCaster(mesh) if mesh is not None else None
     normal = None
     if mesh is not None:
@@ -194,18 +194,14 @@ def aim_sensors(
         beam = target - T_L[:3, 3]
         if normal is not None and beam @ normal < cos_grazing * np.linalg.norm(beam):
             continue
-        failure = max(failure, (1, "occluded: no eyed-finger posture faces the lit side of the surface"))
-        scored = []
-        for k, T_C in enumerate(eye_poses):
-            sight = target - T_C[:3, 3]
-            if normal is not None and sight @ normal < cos_grazing * np.linalg.norm(sight):
-                continue  # the camera is behind the surface (or grazing it)
-            score, why = _view_score(T_L, T_C, target, camera, margin_px, min_triangulation_deg)
-            if why:
-                failure = max(failure, (3 if why.startswith("no_baseline") else 2, why))
-            else:
-                scored.append((-score, k))
-        for _, k in sorted(scored)[:max_checks]:
+        score, why = view_scores(
+            T_L, eye_poses, target, camera, margin_px, min_triangulation_deg, normal, grazing_deg
+        )
+        if why:
+            stage = {"occluded": 1, "outside_image": 2, "no_baseline": 3}[why.split(":")[0]]
+            failure = max(failure, (stage, why))
+            continue
+        for k in np.argsort(-score)[: min(max_checks, int(np.isfinite(score).sum()))]:
             T_C = eye_poses[k]
             why = "" if caster is None else _check_mesh_views(T_L, T_C, target, grazing_deg, normal, caster)
             stage = 4
@@ -234,26 +230,63 @@ def _eye_candidates(hand, q0, eye_dofs, grid):
     return out
 
 
-def _view_score(T_L, T_C, target, camera, margin_px, min_triangulation_deg):
-    """(score, why): how well the camera at ``T_C`` triangulates the laser's cross at ``target``.
+def view_scores(
+    T_L, camera_poses, target, camera, margin_px, min_triangulation_deg, inward=None, grazing_deg=90.0
+):
+    """Score candidate camera poses for seeing the laser's cross at ``target``; vectorised.
 
-    The score is the smaller angle (radians) between the line of sight and the two light planes,
-    less a small penalty for the target's distance from the image centre; ``why`` is non-empty
-    when the target is outside the image (with the margin) or within ``min_triangulation_deg`` of
-    a light plane.
+    Parameters
+    ----------
+    T_L : (4, 4) float
+        Laser pose.
+    camera_poses : (m, 4, 4) float
+    target : (3,) float
+    camera : Camera
+    margin_px, min_triangulation_deg : float
+    inward : (3,) float, optional
+        Inward surface normal at the target; with it, cameras behind the surface or seeing it
+        more than ``grazing_deg`` from its normal are excluded.
+
+    Returns
+    -------
+    score : (m,) float
+        The smaller of the angles (radians) between the line of sight and the two light planes
+        (and, given ``inward``, the margin to grazing), less a small penalty for the target's
+        distance from the image centre; ``-inf`` where excluded.
+    why : str
+        Why the best-excluded candidates fail (``outside_image`` or ``no_baseline``; ``occluded``
+        when every camera is behind the surface), ``""`` when some candidate passes.
     """
-    sight = target - T_C[:3, 3]
-    px, depth = camera.project((sight @ T_C[:3, :3])[None])
-    if depth[0] <= 0 or not camera.in_image(px, margin_px)[0]:
-        return 0.0, f"outside_image: the target is not inside the image with a {margin_px} px margin"
-    sight_unit = sight / np.linalg.norm(sight)
-    angle = float(np.arcsin(min(abs(sight_unit @ T_L[:3, 1]), abs(sight_unit @ T_L[:3, 0]))))
-    if angle < np.radians(min_triangulation_deg):
-        return 0.0, (
-            f"no_baseline: the camera sees the target within {min_triangulation_deg} deg of a light plane"
+    centres = camera_poses[:, :3, 3]
+    sight = target - centres
+    dist = np.linalg.norm(sight, axis=1)
+    sight_unit = sight / dist[:, None]
+    local = np.einsum("mij,mi->mj", camera_poses[:, :3, :3], sight)
+    px, depth = camera.project(local)
+    in_image = camera.in_image(px, margin_px) & (depth > 0)
+    angle = np.arcsin(np.minimum(np.abs(sight_unit @ T_L[:3, 1]), np.abs(sight_unit @ T_L[:3, 0])))
+    score = angle.copy()
+    facing = np.ones(len(score), dtype=bool)
+    if inward is not None:
+        # Elevation of the camera above the tangent plane, less the smallest accepted.
+        view_margin = np.arcsin(np.clip(sight_unit @ inward, -1.0, 1.0)) - (
+            np.pi / 2 - np.radians(grazing_deg)
         )
-    offset = np.hypot((px[0, 0] - camera.cx) / camera.width, (px[0, 1] - camera.cy) / camera.height)
-    return angle - 0.1 * offset, ""
+        facing = view_margin > 0
+        score = np.minimum(score, view_margin)
+    offset = np.hypot((px[:, 0] - camera.cx) / camera.width, (px[:, 1] - camera.cy) / camera.height)
+    ok = facing & in_image & (angle >= np.radians(min_triangulation_deg))
+    score = np.where(ok, score - 0.1 * np.nan_to_num(offset), -np.inf)
+    if ok.any():
+        return score, ""
+    if not facing.any():
+        return score, "occluded: no eyed-finger posture faces the lit side of the surface"
+    if not (facing & in_image).any():
+        return score, f"outside_image: no eyed-finger posture has the target {margin_px} px inside its image"
+    return (
+        score,
+        f"no_baseline: the camera sees the target within {min_triangulation_deg} deg of a light plane",
+    )
 
 
 def _check_mesh_views(T_L, T_C, target, grazing_deg, normal, caster):

@@ -206,9 +206,105 @@ def ring_scan(
     return out
 
 
+def scan_with_hand(
+    hand,
+    mesh,
+    ring_angles=None,
+    bends=None,
+    q0=None,
+    camera: Camera | None = None,
+    noise_px: float = 0.2,
+    rng=None,
+    min_triangulation_deg: float = 10.0,
+    margin_px: float = 20.0,
+    grazing_deg: float = 75.0,
+) -> list[tuple[np.ndarray, CrossMeasurement]]:
+    """Scan a held object by sweeping the laser finger around the hand (Fig. 7).
+
+    The laser finger's ring-gear joint runs through ``ring_angles`` and its bend through ``bends``;
+    at each posture whose beam meets the object, the eyed finger is placed (its joint grid, as in
+    :func:`aim_sensors`) where it sees the lit spot from the spot's side of the surface with the
+    largest angle to both light planes, and the cross is measured.
+
+    Parameters
+    ----------
+    hand : graspopt.Hand
+    mesh : trimesh.Trimesh
+        The object in the hand frame (its true pose, which the scan is to recover).
+    ring_angles, bends : (k,) float, optional
+        Laser-finger joint values; by default 24 ring angles over the joint range and 5 bends
+        within 0.3 rad of ``q0``'s.
+    q0 : (nq,) float, optional
+        Configuration of the other joints; ``hand.neutral()`` by default.
+    camera, noise_px, rng
+        As in :func:`measure_cross`.
+    min_triangulation_deg, margin_px, grazing_deg : float
+        As in :func:`aim_sensors`.
+
+    Returns
+    -------
+    list of (q, CrossMeasurement)
+        One entry per laser posture whose beam hit the object and for which some camera posture
+        sees the spot; invalid measurements included.
+    """
+    from .aiming import _eye_candidates, view_scores
+    from .cross import ray_caster, sensor_frames
+
+    camera = Camera.default() if camera is None else camera
+    q0 = hand.neutral() if q0 is None else hand.check_q(q0)
+    gen = np.random.default_rng(rng) if not isinstance(rng, np.random.Generator) else rng
+    laser_dofs, eye_dofs = np.asarray(hand.finger_dofs("laser")), np.asarray(hand.finger_dofs("eye"))
+    lo, hi = np.asarray(hand.lower)[laser_dofs], np.asarray(hand.upper)[laser_dofs]
+    full_turn = hi[0] - lo[0] >= 2 * np.pi - 1e-9
+    if ring_angles is None:
+        ring_angles = np.linspace(lo[0], hi[0], 24, endpoint=not full_turn)
+    if bends is None:  # around the bend at which the laser looks at the grasp region
+        bends = np.clip(q0[laser_dofs[1]] + np.linspace(-0.3, 0.9, 7), lo[1], hi[1])
+    laser_frame, camera_frame = sensor_frames(hand)
+    caster = ray_caster(mesh)
+    eye_q = _eye_candidates(hand, q0, eye_dofs, (72, 19))
+    eye_poses = np.array([hand.frame_pose(q, camera_frame) for q in eye_q])
+    face_normals = np.asarray(mesh.face_normals)
+    out = []
+    for ring in ring_angles:
+        for bend in bends:
+            q = q0.copy()
+            q[laser_dofs[:2]] = ring, bend
+            T_L = hand.frame_pose(q, laser_frame)
+            spot, _ = caster.first_hits(T_L[None, :3, 3], T_L[None, :3, 2])
+            if not np.isfinite(spot[0, 0]):
+                continue
+            spot = spot[0]
+            _, _, face = mesh.nearest.on_surface(spot[None])
+            outward = face_normals[face[0]]
+            score, why = view_scores(
+                T_L, eye_poses, spot, camera, margin_px, min_triangulation_deg, -outward, grazing_deg
+            )
+            if why:
+                continue
+            best = int(np.argmax(score))
+            q[eye_dofs] = eye_q[best][eye_dofs]
+            meas = measure_cross(
+                mesh,
+                T_L,
+                eye_poses[best],
+                camera=camera,
+                noise_px=noise_px,
+                rng=gen,
+                grazing_deg=grazing_deg,
+            )
+            out.append((q, meas))
+    return out
+
+
 def measurements_to_arrays(measurements) -> tuple[np.ndarray, np.ndarray]:
-    """Points (n, 3) and inward normals (n, 3) of the valid measurements."""
-    valid = [m for m in measurements if m.valid]
+    """Points (n, 3) and inward normals (n, 3) of the valid measurements.
+
+    Accepts a list of :class:`CrossMeasurement` or the ``(q, measurement)`` pairs of
+    :func:`scan_with_hand`.
+    """
+    valid = [m for m in measurements if (m[1] if isinstance(m, tuple) else m).valid]
+    valid = [m[1] if isinstance(m, tuple) else m for m in valid]
     if not valid:
         return np.empty((0, 3)), np.empty((0, 3))
     return np.array([m.point for m in valid]), np.array([m.normal for m in valid])
