@@ -584,11 +584,11 @@ def _batch_block(pts, nrm, mus, out: IncircleBatch, block: slice) -> None:
 
         # Reason codes, lowest priority first so that the more fundamental failure wins.
         code = np.zeros(nb, dtype=np.int8)
+        nonzero = [np.abs(weight[i]) * dist[i] > _ZERO_FORCE for i in range(3)]
         for i in (2, 1, 0):
-            nonzero = np.abs(weight[i]) * dist[i] > _ZERO_FORCE
-            code[nonzero & (cos[i] < cosmu[i] - _CONE_SLACK)] = _OUTSIDE_CONE + i
+            code[nonzero[i] & (cos[i] < cosmu[i] - _CONE_SLACK)] = _OUTSIDE_CONE + i
         for i in (2, 1, 0):
-            code[(beta[i] < 0.0) & (np.abs(weight[i]) * dist[i] > _ZERO_FORCE)] = _PULLS + i
+            code[nonzero[i] & (beta[i] < 0.0)] = _PULLS + i
         at_contact = scale <= _TOL * np.sqrt(longest2)
         code[at_contact] = _AT_CONTACT + np.argmax(np.stack(beta), axis=0)[at_contact]
         code[total <= 2.0 * _TOL] = _PARALLEL
@@ -604,11 +604,11 @@ def _batch_block(pts, nrm, mus, out: IncircleBatch, block: slice) -> None:
         for j in range(3):
             centre[:, j] = r[0][j] + x * u[j] + y * v[j]
         for i in range(3):
-            ex, ey = vec[i][0] / dist[i], vec[i][1] / dist[i]
-            wx, wy = weight[i] * vec[i][0], weight[i] * vec[i][1]
+            inv = 1.0 / dist[i]
             for j in range(3):
-                directions[:, i, j] = ex * u[j] + ey * v[j]
-                internal[:, i, j] = wx * u[j] + wy * v[j]
+                g_minus_r = vec[i][0] * u[j] + vec[i][1] * v[j]
+                directions[:, i, j] = g_minus_r * inv
+                internal[:, i, j] = g_minus_r * weight[i]
         out.barycentric[block] = np.stack(beta, axis=1)
         out.radius[block] = np.abs(rho)
         out.reason_code[block] = code
