@@ -20,12 +20,12 @@ from ..errors import GraspError
 def as_pose(pose, field: str = "pose") -> np.ndarray:
     """Validate a rigid transform: (4, 4) finite, orthonormal rotation with det +1, last row 0 0 0 1."""
     T = np.asarray(pose, dtype=float)
-    if T.shape != (4, 4) or not np.all(np.isfinite(T)):
+    if T.shape != (4, 4) or not np.isfinite(T).all():
         raise GraspError(f"{field} must be a finite (4, 4) transform, got shape {T.shape}")
-    R = T[:3, :3]
-    det = float(np.dot(np.cross(R[0], R[1]), R[2]))
-    orthonormal = det > 0 and np.abs(R.T @ R - np.eye(3)).max() < 1e-6
-    if not orthonormal or np.abs(T[3] - [0.0, 0.0, 0.0, 1.0]).max() > 1e-12:
+    (a, b, c), (d, e, f), (g, h, i) = T[:3, :3].tolist()
+    det = a * (e * i - f * h) - b * (d * i - f * g) + c * (d * h - e * g)
+    gram_error = np.abs(T[:3, :3].T @ T[:3, :3] - np.eye(3)).max()
+    if not (det > 0 and gram_error < 1e-6) or T[3].tolist() != [0.0, 0.0, 0.0, 1.0]:
         raise GraspError(f"{field} is not a rigid transform (rotation not orthonormal or bad last row)")
     return T
 
