@@ -21,8 +21,10 @@ Measurement (the paper's algorithm, section 4)
 ----------------------------------------------
 In each light plane the stripe is a curve ``w = h(u)`` with ``u`` the in-plane lateral coordinate
 (``x_L`` or ``y_L``) and ``w`` the coordinate along the beam. A quadratic least-squares fit
-``w = c_0 + c_1 u + c_2 u^2`` over the points within ``|u| <= window`` of the crossing gives the range
-``c_0`` (both stripes estimate it) and the stripe's slope ``c_1`` at the crossing. The two stripe
+``w = c_0 + c_1 u + c_2 u^2`` over the points within ``|u| <= window`` of the crossing, refitted in
+its own tangent frame (which removes the curvature bias of a tilted surface, see
+:func:`_stripe_fit`), gives the range ``c_0`` (both stripes estimate it) and the stripe's slope
+``c_1`` at the crossing. The two stripe
 tangents ``x_L + a_1 z_L`` and ``y_L + b_1 z_L`` span the tangent plane; their cross product gives the
 surface normal, which, pointing INTO the object (away from the sensor, along the beam's side), is
 
@@ -326,6 +328,18 @@ def measure_cross(
     -------
     CrossMeasurement
         ``valid=False`` with a ``reason`` (see :data:`REASONS`) instead of any doubtful answer.
+
+    Raises
+    ------
+    GraspError
+        An empty mesh, a pose that is not a rigid transform, bad options.
+
+    Warns
+    -----
+    UserWarning
+        Once per mesh (version) when it is not watertight.
+    RuntimeWarning
+        When embreex is missing and trimesh's pure-Python ray backend is used (slow).
     """
     caster = ray_caster(mesh)
     T_L = as_pose(laser_pose, "laser_pose")
