@@ -184,13 +184,26 @@ def _rng(rng) -> np.random.Generator:
 
 
 def _quadratic_fit(x, y, window):
-    """Least-squares ``y = e0 + e1 x + e2 x^2``; returns coefficients, residuals, (A^T A)^-1 (scaled)."""
-    s = x / window  # scaled abscissa keeps the normal equations well conditioned
-    A = np.column_stack([np.ones_like(s), s, s * s])
-    AtA_inv = np.linalg.inv(A.T @ A)
-    coef = AtA_inv @ (A.T @ y)
-    scale = np.array([1.0, 1.0 / window, 1.0 / window**2])
-    return coef * scale, y - A @ coef, AtA_inv * np.outer(scale, scale)
+    """Least-squares ``y = e0 + e1 x + e2 x^2``.
+
+    Returns the coefficients ``[e0, e1, e2]``, the residuals (k,) and the diagonal of
+    ``(A^T A)^-1`` (the coefficient variances per unit residual variance). The normal equations
+    are formed from power sums of ``s = x / window`` (well conditioned) and inverted in closed form:
+    the arrays are small, so this is several times faster than generic linear algebra.
+    """
+    s = x / window
+    s2 = s * s
+    n, s1, m2, m3, m4 = float(len(s)), float(s.sum()), float(s @ s), float(s2 @ s), float(s2 @ s2)
+    t0, t1, t2 = float(y.sum()), float(s @ y), float(s2 @ y)
+    # Adjugate of the symmetric matrix [[n, s1, m2], [s1, m2, m3], [m2, m3, m4]].
+    a00, a01, a02 = m2 * m4 - m3 * m3, m2 * m3 - s1 * m4, s1 * m3 - m2 * m2
+    a11, a12, a22 = n * m4 - m2 * m2, s1 * m2 - n * m3, n * m2 - s1 * s1
+    det = n * a00 + s1 * a01 + m2 * a02
+    e0 = (a00 * t0 + a01 * t1 + a02 * t2) / det
+    e1 = (a01 * t0 + a11 * t1 + a12 * t2) / det
+    e2 = (a02 * t0 + a12 * t1 + a22 * t2) / det
+    res = y - (e0 + e1 * s + e2 * s2)
+    return [e0, e1 / window, e2 / window**2], res, (a00 / det, a11 / det / window**2)
 
 
 def _stripe_fit(u, w, sens, noise_px, window, abs_tol, min_points, grazing):
@@ -229,7 +242,6 @@ def _stripe_fit(u, w, sens, noise_px, window, abs_tol, min_points, grazing):
     if why := too_few(u[near]):
         return failed(why)
     c, _, _ = _quadratic_fit(u[near], w[near], window)
-    c = c.tolist()
     phi = math.atan(c[1])
     if abs(phi) > grazing:  # the incidence is at least this stripe's slope angle
         return failed(
@@ -242,8 +254,7 @@ def _stripe_fit(u, w, sens, noise_px, window, abs_tol, min_points, grazing):
     if why := too_few(xi[near]):
         return failed(why)
     xi, eta, sens = xi[near], (cp * (w - c[0]) - sp * u)[near], sens[near]
-    e, res, AtA_inv = _quadratic_fit(xi, eta, window)
-    e = e.tolist()
+    e, res, inv_diag = _quadratic_fit(xi, eta, window)
     rms = math.sqrt(res @ res / len(res))
     # Predicted residual std of each point: the pixel noise mapped through the triangulation onto
     # eta - eta'(xi) xi, the curve's residual direction (first order).
@@ -266,8 +277,8 @@ def _stripe_fit(u, w, sens, noise_px, window, abs_tol, min_points, grazing):
     eta0 = e[0] + e[1] * xi0 + e[2] * xi0**2
     psi = phi + math.atan(e[1] + 2.0 * e[2] * xi0)  # tangent angle in the (u, w) plane
     range_k = c[0] + sp * xi0 + cp * eta0
-    var_range = var * AtA_inv[0, 0] / cp**2
-    var_slope = var * AtA_inv[1, 1] / math.cos(psi) ** 4
+    var_range = var * inv_diag[0] / cp**2
+    var_slope = var * inv_diag[1] / math.cos(psi) ** 4
     return float(range_k), math.tan(psi), var_range, var_slope, rms, len(res), ""
 
 
