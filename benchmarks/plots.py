@@ -89,7 +89,7 @@ def make_plots(rows, vision_rows, out_dir) -> dict:
     all_methods = [m["method"] for m in method_summary(rows)]
     margins = {m: [numeric(r, "angular_margin_deg") for r in exact if r["method"] == m] for m in all_methods}
     path = "plots/angular_margin.png"
-    _box(plt, margins, "smallest angular friction margin (deg), feasible problems, true normals", out / path)
+    _box(plt, margins, "smallest angular friction margin (deg), true normals", out / path)
     figures["Friction-margin distribution"] = path
 
     ratios = [numeric(r, "intensity_ratio") for r in exact if r["method"] == "incircle"]

@@ -11,6 +11,7 @@ mean exaggerates; the tables also give it relative to the fastest method.
 from __future__ import annotations
 
 import math
+import os
 import platform
 import subprocess
 from collections import defaultdict
@@ -80,7 +81,8 @@ def method_summary(rows) -> list[dict]:
     list of dict
         ``method``, ``problems``, ``feasible_pct``, ``angular_margin_deg`` (median over feasible),
         ``torque_utilisation`` (median over feasible), ``intensity_ratio`` (median, methods that
-        define a largest intensity), ``load_multiple`` (median), ``time_sgm_us``, ``time_relative``.
+        define a largest intensity), ``load_multiple`` (median over feasible), ``time_sgm_us``,
+        ``time_relative``.
     """
     exact = [r for r in solved_rows(rows) if r["normals"] == "true"]
     by_method = defaultdict(list)
@@ -97,7 +99,7 @@ def method_summary(rows) -> list[dict]:
             "angular_margin_deg": _median(numeric(r, "angular_margin_deg") for r in feasible),
             "torque_utilisation": _median(numeric(r, "torque_utilisation") for r in feasible),
             "intensity_ratio": _median(numeric(r, "intensity_ratio") for r in feasible),
-            "load_multiple": _median(numeric(r, "load_multiple") for r in group),
+            "load_multiple": _median(numeric(r, "load_multiple") for r in feasible),
             "time_sgm_us": 1e6 * shifted_geometric_mean(numeric(r, "solve_time_s") for r in group),
         })
     fastest = min((s["time_sgm_us"] for s in out), default=math.nan)
@@ -137,7 +139,8 @@ def headline(rows) -> dict:
         ``incircle_feasible_pct`` and ``socp_feasible_pct`` (true normals), ``qp_feasible_pct``,
         ``intensity_ratio_median`` (incircle's largest intensity over the SOCP optimum),
         ``incircle_true_feasible_noisy_pct`` and ``socp_margin_true_feasible_noisy_pct`` (cells with
-        perturbed or measured normals), ``time_sgm_us`` per headline method.
+        perturbed or measured normals), ``valid_plans_noisy_pct`` (of the plans a method made with
+        noisy normals, the share valid under the true ones), ``time_sgm_us`` per headline method.
     """
     data = solved_rows(rows)
 
@@ -160,6 +163,10 @@ def headline(rows) -> dict:
         "incircle_true_feasible_noisy_pct": _rate(pick(inc, noisy), "true_feasible"),
         "socp_margin_true_feasible_noisy_pct": _rate(pick(socp_margin, noisy), "true_feasible"),
         "qp_true_feasible_noisy_pct": _rate(pick(qp, noisy), "true_feasible"),
+        "valid_plans_noisy_pct": {
+            m: _rate([r for r in pick(m, noisy) if r["feasible"] == "1"], "true_feasible")
+            for m in (inc, socp_margin, qp)
+        },
         "time_sgm_us": {
             m: 1e6 * shifted_geometric_mean(numeric(r, "solve_time_s") for r in data if r["method"] == m)
             for m in HEADLINE_METHODS
@@ -179,6 +186,8 @@ def format_headline(h: dict) -> str:
         f"feasible under the true normals when planned with noisy ones: incircle "
         f"{h['incircle_true_feasible_noisy_pct']:.1f}%, SOCP max_margin "
         f"{h['socp_margin_true_feasible_noisy_pct']:.1f}%, QP {h['qp_true_feasible_noisy_pct']:.1f}%",
+        "of the plans made with noisy normals, valid under the true ones: "
+        + ", ".join(f"{m} {v:.1f}%" for m, v in h["valid_plans_noisy_pct"].items()),
         f"solve time (shifted geometric mean): {times}",
     ])
 
@@ -208,8 +217,6 @@ def versions() -> dict:
 
 def cpu_name() -> str:
     """The CPU model from /proc/cpuinfo (or platform), with the number of cores."""
-    import os
-
     name = platform.processor() or platform.machine()
     try:
         for line in Path("/proc/cpuinfo").read_text().splitlines():
@@ -241,7 +248,7 @@ def _fmt(x, digits=1) -> str:
 
 def _table(header, rows) -> list[str]:
     lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
-    lines += ["| " + " | ".join(str(c) for c in row) + " |" for row in rows]
+    lines += ["| " + " | ".join(str(c).replace("|", "\\|") for c in row) + " |" for row in rows]
     return lines
 
 
@@ -281,7 +288,8 @@ def write_report(out_dir, settings, command: str, run_info: dict | None = None, 
         "",
         f"- Date: {datetime.now(timezone.utc).strftime('%Y-%m-%d %H:%M UTC')}",
         f"- Command: `{command}`",
-        f"- CPU: {cpu_name()}",
+        f"- CPU: {cpu_name()}; load average {os.getloadavg()[0]:.1f} when the report was written "
+        "(other processes share the cores: the times are upper bounds)",
         f"- Commit: {_git_commit()}",
         "- Versions: " + ", ".join(f"{k} {v}" for k, v in versions().items()),
     ]
@@ -314,7 +322,8 @@ def write_report(out_dir, settings, command: str, run_info: dict | None = None, 
     summary = method_summary(rows)
     lines += _table(
         ["method", "problems", "feasible %", "median angular margin (deg)", "median torque use",
-         "median intensity / SOCP optimum", "median load multiple", "time sgm (us)", "time rel."],
+         "median intensity / SOCP optimum", "median load multiple (feasible)", "time sgm (us)",
+         "time rel."],
         [[m["method"], m["problems"], _fmt(m["feasible_pct"]), _fmt(m["angular_margin_deg"], 2),
           _fmt(m["torque_utilisation"], 3), _fmt(m["intensity_ratio"], 3), _fmt(m["load_multiple"], 2),
           _fmt(m["time_sgm_us"]), _fmt(m["time_relative"], 1)] for m in summary],
@@ -329,6 +338,11 @@ def write_report(out_dir, settings, command: str, run_info: dict | None = None, 
         lines += ["", f"## {title}", ""]
         lines += _table([axis, *methods],
                         [[_axis_label(axis, v)] + [_fmt(table[m][v]) for m in methods] for v in values])
+    lines += ["", "## Of the plans made at each normal error, the share (%) valid under the true normals", ""]
+    planned = [r for r in solved_rows(rows) if r["feasible"] == "1"]
+    values, table = rate_table(planned, "noise_deg", "true_feasible", methods)
+    lines += _table(["noise_deg", *methods],
+                    [[_axis_label("noise_deg", v)] + [_fmt(table[m][v]) for m in methods] for v in values])
     lines += ["", "## Feasibility (%) per hand, true normals", ""]
     hands = sorted({r["hand"] for r in solved_rows(rows)})
     lines += _table(["hand", *methods], [
@@ -350,7 +364,8 @@ def write_report(out_dir, settings, command: str, run_info: dict | None = None, 
     missing = defaultdict(int)
     for r in rows:
         if r["method"] == "none":
-            missing[r["status"]] += 1
+            # The kind of failure, without its numbers: the text up to the second colon.
+            missing[":".join(r["status"].split(":")[:2])] += 1
     if missing:
         lines += ["", "## Cells without a problem", ""]
         lines += _table(["reason", "cells"], sorted(missing.items(), key=lambda kv: -kv[1]))

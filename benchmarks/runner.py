@@ -542,6 +542,8 @@ def run(
                 cluster.close()
     if bar is not None:
         bar.close()
+    for path, columns in ((results, COLUMNS), (vision, VISION_COLUMNS)):
+        _append(path, columns, [])  # the header, even when nothing was measured
     _rewrite_sorted(results, COLUMNS, ("problem_id", "method"))
     _rewrite_sorted(vision, VISION_COLUMNS, ("problem_id", "contact"))
     return {

@@ -144,7 +144,7 @@ SETTINGS = {
         hands=("paper", "trifinger", "allegro"),
         objects=(
             "box", "cylinder", "sphere", "capsule", "cone", "duck", "bunny",
-            *(f"random/{i:03d}" for i in range(0, 500, 25)),
+            *(f"random/{i:03d}" for i in range(0, 500, 40)),
         ),
         samples=3,
         mus=(0.2, 0.3, 0.5, 0.8, 1.0),

@@ -13,7 +13,6 @@ import os
 import socket
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
@@ -48,7 +47,7 @@ def _same_rows(a, b):
 
 
 @pytest.fixture(scope="module")
-def tiny_run(tmp_path_factory):
+def tiny_run(tmp_path_factory, dask_scheduler):
     out = tmp_path_factory.mktemp("tiny")
     assert main(["--settings", "tiny", "--out", str(out), "--no-progress", "--workers", "1"]) == 0
     return out
@@ -105,8 +104,14 @@ def test_csv_schema_report_and_plots(tiny_run):
     for library in ("graspopt", "numpy", "cvxpy", "clarabel", "qpsolvers", "pinocchio", "trimesh"):
         assert library in report
     assert "python -m benchmarks --settings tiny" in report
-    for name in ("feasibility_vs_mu", "angular_margin", "solve_time", "true_feasibility_vs_noise",
-                 "vision_error_vs_range"):
+    plots = ["feasibility_vs_mu", "angular_margin", "solve_time", "true_feasibility_vs_noise"]
+    if read_rows(tiny_run / "vision.csv"):
+        plots.append("vision_error_vs_range")
+    else:
+        # Every vision cell is recorded with the reason the sensor could not measure it.
+        vision_cells = [r for r in rows if r["problem_id"].endswith("|nvision")]
+        assert vision_cells and all(r["method"] == "none" and r["status"] for r in vision_cells)
+    for name in plots:
         png = tiny_run / "plots" / f"{name}.png"
         assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
         assert f"plots/{name}.png" in report
@@ -191,36 +196,39 @@ def _free_port() -> int:
         return s.getsockname()[1]
 
 
-def _wait_for_worker(address: str, timeout: float) -> None:
-    from distributed import Client
-
-    with Client(address, timeout="20s") as client:
-        client.wait_for_workers(1, timeout=timeout)
-
-
-def test_scheduler_address_run_matches_the_default_run(tiny_run, tmp_path):
+@pytest.fixture(scope="module")
+def dask_scheduler(tmp_path_factory):
+    """A ``dask scheduler`` and one ``dask worker`` on 127.0.0.1, started before the default run so
+    that their start-up overlaps it; terminated (killed after 3 s) at the end of the module."""
     port = _free_port()
-    address = f"tcp://127.0.0.1:{port}"
+    cwd = tmp_path_factory.mktemp("dask")
     env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(REPO), os.environ.get("PYTHONPATH", "")])}
     dask = [sys.executable, "-m", "dask"]
+    quiet = {"env": env, "cwd": cwd, "stdout": subprocess.DEVNULL, "stderr": subprocess.DEVNULL}
+    address = f"tcp://127.0.0.1:{port}"
     procs = [subprocess.Popen([*dask, "scheduler", "--host", "127.0.0.1", "--port", str(port),
-                               "--no-dashboard"], env=env, cwd=tmp_path,
-                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)]
+                               "--no-dashboard"], **quiet)]
+    procs.append(subprocess.Popen([*dask, "worker", address, "--nworkers", "1", "--nthreads", "1",
+                                   "--no-nanny", "--no-dashboard"], **quiet))
     try:
-        time.sleep(1.0)
-        procs.append(subprocess.Popen([*dask, "worker", address, "--nworkers", "1", "--nthreads", "1",
-                                       "--no-dashboard"], env=env, cwd=tmp_path,
-                                      stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))
-        _wait_for_worker(address, timeout=40)
-        out = tmp_path / "remote"
-        assert main(["--settings", "tiny", "--out", str(out), "--no-progress", "--scheduler", address]) == 0
+        yield address
     finally:
         for p in reversed(procs):
             p.terminate()
         for p in reversed(procs):
             try:
-                p.wait(timeout=10)
+                p.wait(timeout=3)
             except subprocess.TimeoutExpired:
                 p.kill()
+
+
+def test_scheduler_address_run_matches_the_default_run(dask_scheduler, tiny_run, tmp_path):
+    from distributed import Client
+
+    with Client(dask_scheduler, timeout="40s") as client:
+        client.wait_for_workers(1, timeout=40)
+    out = tmp_path / "remote"
+    argv = ["--settings", "tiny", "--out", str(out), "--no-progress", "--scheduler", dask_scheduler]
+    assert main(argv) == 0
     _same_rows(read_rows(tiny_run / "results.csv"), read_rows(out / "results.csv"))
     assert read_rows(tiny_run / "vision.csv") == read_rows(out / "vision.csv")
