@@ -113,21 +113,29 @@ INCIRCLE_REASONS: tuple[str | None, ...] = (
 # they use arithmetic only, so each works on either.
 
 
-def _incentre(tri, m, s, sign, side, total):
+def _incentre(tri, m, s, sign, total, side=None):
     """Incentre ``(x, y, rho)`` of the lines through the contacts ``tri`` with unit normals ``m``.
 
     ``tri = (L, qx, qy)`` places the contacts at ``(0, 0)``, ``(L, 0)`` and ``(qx, qy)``.
-    ``sign`` weighs the Cramer numerators (``sign(s_k)``); ``side`` orients the shifts
-    (``sign(s_k)``, or a chosen ``+-1`` where ``s_k`` vanishes); ``total = sum |s_k|``.
+    ``sign`` weighs the Cramer numerators (``sign(s_k)``) and ``total = sum |s_k|``. ``side``
+    orients the shifts by ``rho`` where it differs from ``sign`` (a chosen ``+-1`` where ``s_k``
+    vanishes); with ``side = sign`` the shifts cancel from ``x`` (the vertices' weighted mean),
+    so ``None`` skips them.
     """
     L, qx, qy = tri
     (m0x, m0y), (m1x, m1y), (m2x, m2y) = m
     s0, s1, s2 = s
-    o0, o1, o2 = side
+    g0, g1, g2 = sign
     c1, c2 = m1x * L, m2x * qx + m2y * qy  # c_k = m_k . p_k, and p_0 = 0
+    if side is None:
+        rho = -(s1 * c1 + s2 * c2) / total
+        t = g1 * c2 - g2 * c1
+        x = g0 * (c1 * m2y - c2 * m1y) + t * m0y
+        y = g0 * (m1x * c2 - m2x * c1) - t * m0x
+        return x / total, y / total, rho
+    o0, o1, o2 = side
     rho = -(s1 * c1 + s2 * c2) / (s0 * o0 + s1 * o1 + s2 * o2)
     h0, h1, h2 = o0 * rho, c1 + o1 * rho, c2 + o2 * rho
-    g0, g1, g2 = sign
     x = g0 * (h1 * m2y - h2 * m1y) + g1 * (h2 * m0y - h0 * m2y) + g2 * (h0 * m1y - h1 * m0y)
     y = g0 * (m1x * h2 - m2x * h1) + g1 * (m2x * h0 - m0x * h2) + g2 * (m0x * h1 - m1x * h0)
     return x / total, y / total, rho
@@ -345,17 +353,17 @@ def incircle_grasp(contacts: Contacts) -> IncircleGrasp:
     s0, s1, s2 = s
     sign = (1.0 if s0 > 0.0 else -1.0 if s0 < 0.0 else 0.0, 1.0 if s1 > 0.0 else -1.0 if s1 < 0.0 else 0.0,
             1.0 if s2 > 0.0 else -1.0 if s2 < 0.0 else 0.0)
-    x, y, rho = _incentre(tri, m, s, sign, sign, total)
+    x, y, rho = _incentre(tri, m, s, sign, total)
     beta = _barycentric(tri, x, y)
     for k in range(3) if min(abs(s0), abs(s1), abs(s2)) <= _TOL else ():
         if abs(s[k]) <= _TOL:
             # Two parallel lines: keep the half-strip circle with the larger smallest coordinate.
             side = list(sign)
             side[k] = -1.0 if sign[k] > 0 else 1.0
-            x2d, y2d, rho2 = _incentre(tri, m, s, sign, side, total)
+            x2d, y2d, rho2 = _incentre(tri, m, s, sign, total, side)
             beta2 = _barycentric(tri, x2d, y2d)
             side[k] = -side[k]
-            x, y, rho = _incentre(tri, m, s, sign, side, total)
+            x, y, rho = _incentre(tri, m, s, sign, total, side)
             beta = _barycentric(tri, x, y)
             if min(beta2) > min(beta):
                 x, y, rho, beta = x2d, y2d, rho2, beta2
@@ -564,7 +572,7 @@ def _batch_block(pts, nrm, mus, out: IncircleBatch, block: slice) -> None:
         s = [m[(k + 1) % 3][0] * m[(k + 2) % 3][1] - m[(k + 1) % 3][1] * m[(k + 2) % 3][0] for k in range(3)]
         total = np.abs(s[0]) + np.abs(s[1]) + np.abs(s[2])
         sign = [np.sign(x) for x in s]
-        x, y, rho = _incentre(tri, m, s, sign, sign, total)
+        x, y, rho = _incentre(tri, m, s, sign, total)
         for k in range(3):
             rows = np.flatnonzero((np.abs(s[k]) <= _TOL) & (total > 2.0 * _TOL))
             if rows.size:
@@ -642,7 +650,7 @@ def _parallel_pair(tri, m, s, sign, total, k, rows):
     for choice in (1.0, -1.0):
         side = list(signs)
         side[k] = np.full(rows.size, choice)
-        x, y, rho = _incentre(tris, ms, ss, signs, side, ts)
+        x, y, rho = _incentre(tris, ms, ss, signs, ts, side)
         worst = np.minimum.reduce(_barycentric(tris, x, y))
         if best is None:
             best = [x, y, rho, worst]
