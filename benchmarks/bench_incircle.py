@@ -8,6 +8,8 @@ all three), measured at B = 100,000.
 
 from __future__ import annotations
 
+import os
+
 import numpy as np
 
 from graspopt import Contacts, incircle_grasp, incircle_grasp_batch
@@ -45,6 +47,8 @@ def main() -> None:
     rows.append(format_row(f"incircle_grasp_batch, B={BATCH_SIZE}, per grasp", per_grasp,
                            1.0 / BATCH_RATE_TARGET))
 
+    load = ", ".join(f"{x:.2f}" for x in os.getloadavg())
+    print(f"load average (1, 5, 15 min): {load} on {os.cpu_count()} cores; other jobs slow these figures\n")
     print("| what | median | target |")
     print("| --- | --- | --- |")
     for row in rows:
