@@ -24,6 +24,7 @@ the object above it.
 
 from __future__ import annotations
 
+import itertools
 import math
 import weakref
 from collections import Counter
@@ -44,6 +45,9 @@ PLAN_METHODS = ("incircle", "socp")
 _SOCP_OBJECTIVE = "max_margin"
 # Contact points closer than this (beyond the two tip radii) would make the fingertips collide.
 _TIP_CLEARANCE = 0.004
+# Cosine of the largest angle between a contact normal and the finger's inward direction that the
+# candidate sampler prefers (75 degrees).
+_FACING_COSINE = 0.26
 # Fingertip penetration allowed by the collision check, metres.
 _TIP_PENETRATION_TOL = 5e-4
 
@@ -177,6 +181,7 @@ class _Workspace:
     trees: tuple  # scipy cKDTree per finger
     spacing: float  # typical distance between neighbouring cloud points
     centre: np.ndarray  # (3,) centre of the common workspace
+    inward: np.ndarray  # (n_fingers, 3) unit directions from each finger's workspace to the centre
     span: float  # largest distance between two fingertips
 
 
@@ -204,7 +209,9 @@ def _workspace(hand, samples: int = 4000) -> _Workspace:
     centre = np.mean([c.mean(axis=0) for c in clouds], axis=0)
     allpts = np.concatenate(clouds)
     span = float(np.linalg.norm(allpts.max(axis=0) - allpts.min(axis=0)))
-    ws = _Workspace(fingers, clouds, trees, spacing, centre, span)
+    inward = centre - np.array([c.mean(axis=0) for c in clouds])
+    inward /= np.linalg.norm(inward, axis=1, keepdims=True)
+    ws = _Workspace(fingers, clouds, trees, spacing, centre, inward, span)
     _WORKSPACES[hand] = ws
     return ws
 
@@ -223,19 +230,26 @@ def _rotation(axis: str, angle: float) -> np.ndarray:
 
 
 def _placements(mesh, ws: _Workspace, count: int) -> list[np.ndarray]:
-    """Object poses with the centre of mass at the workspace centre, in ``count`` orientations."""
+    """Object poses in ``count`` orientations and heights above the workspace centre.
+
+    The centre of mass goes to the workspace centre raised by a fraction of the object's
+    height, so that the object clears the palm and the proximal links while the fingertips
+    still reach it; orientations alternate between upright, tipped over and turned about z.
+    """
     tilts = [np.eye(3), _rotation("x", math.pi / 2), _rotation("y", math.pi / 2)]
-    yaws = [0.0, math.pi / 3, math.pi / 6, math.pi / 2]
+    yaws = [0.0, math.pi / 3]
+    lifts = [0.5, 0.25, 0.75, 0.0]
+    com = np.asarray(mesh.center_mass, dtype=float)
     poses = []
-    for yaw in yaws:
-        for tilt in tilts:
-            R = _rotation("z", yaw) @ tilt
-            T = np.eye(4)
-            T[:3, :3] = R
-            T[:3, 3] = ws.centre - R @ np.asarray(mesh.center_mass, dtype=float)
-            poses.append(T)
-            if len(poses) == count:
-                return poses
+    for lift, yaw, tilt in itertools.product(lifts, yaws, tilts):
+        R = _rotation("z", yaw) @ tilt
+        height = float(np.ptp((mesh.vertices - com) @ R.T, axis=0)[2])
+        T = np.eye(4)
+        T[:3, :3] = R
+        T[:3, 3] = ws.centre + np.array([0.0, 0.0, lift * height]) - R @ com
+        poses.append(T)
+        if len(poses) == count:
+            break
     return poses
 
 
@@ -255,12 +269,15 @@ def _candidate_triples(mesh, pose, ws, hand, n_triples, n_surface, rng):
     pts, faces = trimesh.sample.sample_surface(mesh, n_surface, seed=int(rng.integers(2**31)))
     normals = -np.asarray(mesh.face_normals)[faces]
     pts, normals = _transform(pose, pts, normals)
-    reach_tol = max(3.0 * ws.spacing, 0.004)
+    reach_tol = max(1.5 * ws.spacing, 0.003)
     reachable = []
     for i, name in enumerate(ws.fingers):
         rho = hand.fingers[name].tip_radius
         dist, _ = ws.trees[i].query(pts - rho * normals, distance_upper_bound=reach_tol)
-        reachable.append(np.flatnonzero(np.isfinite(dist)))
+        ok = np.isfinite(dist)
+        # A finger pushes from its own side of the hand: prefer normals that point away from it.
+        facing = ok & (normals @ ws.inward[i] >= _FACING_COSINE)
+        reachable.append(np.flatnonzero(facing if facing.any() else ok))
     if any(r.size == 0 for r in reachable):
         missing = [ws.fingers[i] for i, r in enumerate(reachable) if r.size == 0]
         return None, None, f"no surface point within reach of finger(s) {missing}"
@@ -300,14 +317,21 @@ class _CollisionChecker:
         self.object_placement = coal.Transform3s(pose[:3, :3].copy(), pose[:3, 3].copy())
         tip_joints = {hand.model.frames[hand.model.getFrameId(hand.fingers[f].tip_frame)].parentJoint
                       for f in contact_fingers}
-        self.skipped = (
-            set()
-            if self.geom_model is None
-            else {i for i, g in enumerate(self.geom_model.geometryObjects) if g.parentJoint in tip_joints}
-        )
+        geometries = [] if self.geom_model is None else list(self.geom_model.geometryObjects)
+        self.skipped = {i for i, g in enumerate(geometries) if g.parentJoint in tip_joints}
+        # Geometries carried by each sensing finger, which may move out of the way.
+        self.sensor_geometries = {}
+        for name, spec in hand.sensors.items():
+            joints = {hand.model.getJointId(j) for j in spec.joints}
+            self.sensor_geometries[name] = {
+                i for i, g in enumerate(geometries) if _supported_by(hand.model, g.parentJoint, joints)
+            }
 
-    def colliding_links(self, q) -> list[str]:
-        """Names of the hand geometries (fingertip links aside) that intersect the object."""
+    def colliding_links(self, q, only=None) -> list[str]:
+        """Names of the hand geometries (fingertip links aside) that intersect the object.
+
+        ``only`` restricts the check to a set of geometry indices.
+        """
         if self.geom_model is None:
             return []
         pin, coal = self._pin, self._coal
@@ -315,7 +339,7 @@ class _CollisionChecker:
         hits = []
         request = coal.CollisionRequest()
         for i, g in enumerate(self.geom_model.geometryObjects):
-            if i in self.skipped:
+            if i in self.skipped or (only is not None and i not in only):
                 continue
             M = self.geom_data.oMg[i]
             result = coal.CollisionResult()
@@ -329,6 +353,35 @@ class _CollisionChecker:
             ):
                 hits.append(g.name)
         return hits
+
+
+def _supported_by(model, joint_id: int, joints: set) -> bool:
+    """Whether ``joint_id`` is one of ``joints`` or moves with one of them (a descendant)."""
+    while joint_id > 0:
+        if joint_id in joints:
+            return True
+        joint_id = model.parents[joint_id]
+    return False
+
+
+def _clear_sensors(hand, q, checker: _CollisionChecker):
+    """Move sensing fingers that hit the object to a collision-free pose; the new q, or None."""
+    q = np.array(q, dtype=float)
+    for name, geometries in checker.sensor_geometries.items():
+        if not geometries or not checker.colliding_links(q, only=geometries):
+            continue
+        dofs = hand.finger_dofs(name)
+        grids = [np.linspace(hand.lower[d], hand.upper[d], 9) for d in dofs]
+        current = q[dofs].copy()
+        # Poses nearest the current one first, so a sensor moves as little as it must.
+        poses = sorted(itertools.product(*grids), key=lambda p: float(np.abs(np.subtract(p, current)).sum()))
+        for pose in poses:
+            q[dofs] = pose
+            if not checker.colliding_links(q, only=geometries):
+                break
+        else:
+            return None
+    return q
 
 
 def _tip_penetration(mesh, pose, tips, radii) -> np.ndarray:
@@ -468,9 +521,13 @@ def plan(
     order = np.argsort(-margin, kind="stable")
     if method == "incircle":
         order = order[batch.feasible[order]]
-        rejections["incircle infeasible with the mesh normals"] += int(len(P) - order.size)
     timings["candidates"] = time.perf_counter() - t0
-    stats = {"candidates": len(P), "placements": len(poses), "timings": timings}
+    stats = {
+        "candidates": len(P),
+        "incircle_feasible": int(batch.feasible.sum()),
+        "placements": len(poses),
+        "timings": timings,
+    }
     if order.size == 0:
         return PlanResult([], "no candidate triple admits an incircle grasp with the mesh normals",
                           rejections, stats)
@@ -515,17 +572,14 @@ def plan(
                 rejections["fingertip IK failed at the measured contacts"] += 1
                 continue
             q = _merge_sensing(hand, q_meas, q)
-        contacts = Contacts(used_points, used_normals, mu)
-        com = pose[:3, :3] @ np.asarray(mesh.center_mass, dtype=float) + pose[:3, 3]
-        wrench = np.concatenate([weight, np.cross(com, weight)])
-        problem = GraspProblem(contacts, wrench, hand=hand, q=q)
-        solution = solve(problem, method, **options)
-        if not solution.feasible:
-            rejections[f"{method}: {solution.reason or solution.status}"] += 1
-            continue
         checker = checkers.get(pose_of[b])
         if checker is None:
             checker = checkers[pose_of[b]] = _CollisionChecker(hand, mesh, pose, ws.fingers)
+        q_clear = _clear_sensors(hand, q, checker)
+        if q_clear is None:
+            rejections["collision: no sensing-finger pose clears the object"] += 1
+            continue
+        q = q_clear
         hits = checker.colliding_links(q)
         if hits:
             rejections[f"collision: {hits[0]}"] += 1
@@ -534,6 +588,14 @@ def plan(
         radii = [hand.fingers[f].tip_radius for f in ws.fingers]
         if _tip_penetration(mesh, pose, tips, radii).max() > _TIP_PENETRATION_TOL:
             rejections["fingertip sinks into the object"] += 1
+            continue
+        contacts = Contacts(used_points, used_normals, mu)
+        com = pose[:3, :3] @ np.asarray(mesh.center_mass, dtype=float) + pose[:3, 3]
+        wrench = np.concatenate([weight, np.cross(com, weight)])
+        problem = GraspProblem(contacts, wrench, hand=hand, q=q)
+        solution = solve(problem, method, **options)
+        if not solution.feasible:
+            rejections[f"{method}: {solution.reason or solution.status}"] += 1
             continue
         reference = incircle_grasp(contacts)
         interval = (
