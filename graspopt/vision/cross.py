@@ -49,6 +49,9 @@ from ..errors import GraspError
 from ..objects import check_mesh
 from .camera import Camera, as_pose
 
+# Most rays simulated on each side of the crossing, per stripe (about one per image pixel).
+MAX_RAYS_PER_SIDE = 60
+
 # The first word of CrossMeasurement.reason, one per way a measurement can fail.
 REASONS = (
     "missed",
@@ -317,8 +320,8 @@ def measure_cross(
     window : float
         Half-width (metres, along each stripe) of the neighbourhood of the crossing used in the fits.
     fan_deg : float
-        Half-angle of each light plane's fan (degrees). It is sampled with about one ray per image
-        pixel (``2 tan(fan) f_x`` rays), as a stripe detector gives one centre per pixel.
+        Half-angle of each light plane's fan (degrees). The part of it that lights the window is
+        sampled with about one ray per image pixel, as a stripe detector gives one centre per pixel.
     grazing_deg : float
         Largest accepted angle between the normal and the beam, and between the normal and the
         camera's line of sight (degrees).
@@ -371,16 +374,25 @@ def measure_cross(
     c, R_C = T_C[:3, 3], T_C[:3, :3]
     ex, ey, ez = R_L.T
 
-    # 1. Light: two fans of rays; ray `centre` of stripe x (and of stripe y) is the laser axis.
-    half_tan = math.tan(math.radians(fan_deg))
-    n_rays = int(np.clip(2.0 * half_tan * max(camera.fx, camera.fy), 20, 400)) // 2 * 2 + 1
-    centre = n_rays // 2
+    # 1. Light. The laser axis finds the crossing; then only the part of each fan that can light
+    # the neighbourhood of the crossing is simulated (|lateral| <= 1.25 window, on surfaces up to
+    # 75 deg steep), with about one ray per image pixel along the stripe (f rays per radian at a
+    # camera distance close to the range) and at most 2 * MAX_RAYS_PER_SIDE + 1 rays per stripe.
+    _, r0 = caster.first_hits(o[None], ez[None])
+    r0 = float(r0[0])
+    if not math.isfinite(r0):
+        return _invalid("missed: the laser axis does not hit the object")
+    reach = 1.25 * window
+    half_tan = min(math.tan(math.radians(fan_deg)), reach / max(r0 - 3.75 * reach, 0.2 * r0))
+    per_side = int(np.clip(half_tan * max(camera.fx, camera.fy), 10, MAX_RAYS_PER_SIDE))
+    n_rays = 2 * per_side + 1
+    centre = per_side
     t = np.linspace(-half_tan, half_tan, n_rays)[:, None]
     dirs = np.concatenate([ez + t * ex, ez + t * ey])
     dirs /= np.linalg.norm(dirs, axis=1, keepdims=True)
     lit, _ = caster.first_hits(np.broadcast_to(o, dirs.shape).copy(), dirs)
     if not np.isfinite(lit[centre, 0]):
-        return _invalid("missed: the laser axis does not hit the object")
+        return _invalid("missed: the crossing ray found no surface")
     stripe = np.repeat([0, 1], n_rays)
     lateral = np.where(stripe == 0, (lit - o) @ ex, (lit - o) @ ey)  # NaN where a ray missed
     with np.errstate(invalid="ignore"):
