@@ -635,9 +635,9 @@ def plan(
     grasps.sort(key=lambda g: g.score, reverse=True)
     reason = None
     if not grasps:
-        top = rejections.most_common(1)
+        top = "; ".join(f"{why} ({count})" for why, count in rejections.most_common(3))
         reason = (
-            f"none of {evaluated} evaluated candidates passed; most were rejected for: {top[0][0]}"
+            f"none of {evaluated} evaluated candidates passed; the commonest rejections: {top}"
             if top
             else "no candidate was evaluated"
         )

@@ -1,0 +1,250 @@
+"""The planner: every returned grasp is checked here by computations of the tests' own.
+
+The checks use Pinocchio directly (fresh Data, rnea with the reactions as external forces),
+pinocchio collision pairs with the object added to the geometry model, trimesh proximity and the
+grasp's wrench balance written out by hand; none of them reuses the planner's code paths.
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import coal
+import numpy as np
+import pinocchio as pin
+import pytest
+import trimesh
+
+import graspopt
+from graspopt.planner import plan
+
+GRAVITY = np.array([0.0, 0.0, -9.81])
+MASS = 0.1
+TOL = 5e-4  # 0.5 mm
+
+
+@pytest.fixture(scope="module")
+def hand():
+    return graspopt.load_hand("paper")
+
+
+def _object_geometry(mesh):
+    bvh = coal.BVHModelOBBRSS()
+    bvh.beginModel(len(mesh.faces), len(mesh.vertices))
+    bvh.addVertices(np.asarray(mesh.vertices, dtype=float))
+    bvh.addTriangles(np.asarray(mesh.faces, dtype=np.int64))
+    bvh.endModel()
+    return bvh
+
+
+def verify_grasp(hand, mesh, grasp, mass=MASS):
+    """Assert every physical claim of a returned grasp."""
+    model = hand.model
+    data = model.createData()
+    q = grasp.q
+    T = grasp.object_pose
+    c = grasp.contacts
+    fingers = hand.grasping_fingers[:3]
+
+    # Joint limits.
+    assert np.all(q >= model.lowerPositionLimit - 1e-9) and np.all(q <= model.upperPositionLimit + 1e-9)
+
+    # Each fingertip's surface on its contact.
+    pin.forwardKinematics(model, data, q)
+    pin.updateFramePlacements(model, data)
+    centres = []
+    for i, name in enumerate(fingers):
+        spec = hand.fingers[name]
+        centre = data.oMf[model.getFrameId(spec.tip_frame)].translation.copy()
+        centres.append(centre)
+        gap = np.linalg.norm(centre - c.points[i]) - spec.tip_radius
+        assert abs(gap) <= TOL, f"{name}: tip surface {gap * 1e3:.3f} mm from its contact"
+
+    # Contacts on the mesh.
+    local = (c.points - T[:3, 3]) @ T[:3, :3]
+    _, distance, _ = trimesh.proximity.closest_point(mesh, local)
+    assert distance.max() <= TOL, f"contact {distance.max() * 1e3:.3f} mm off the mesh"
+
+    # No hand link penetrates the object beyond the fingertip contacts: pinocchio collision pairs
+    # between the object and every geometry not on a fingertip link.
+    geom = pin.GeometryModel()
+    for g in hand.collision_model.geometryObjects:
+        geom.addGeometryObject(pin.GeometryObject(g))
+    obj = pin.GeometryObject("object", 0, pin.SE3(T[:3, :3], T[:3, 3]), _object_geometry(mesh))
+    obj_id = geom.addGeometryObject(obj)
+    tip_joints = {model.frames[model.getFrameId(hand.fingers[f].tip_frame)].parentJoint for f in fingers}
+    for k, g in enumerate(hand.collision_model.geometryObjects):
+        if g.parentJoint not in tip_joints:
+            geom.addCollisionPair(pin.CollisionPair(k, obj_id))
+    gdata = geom.createData()
+    pin.computeCollisions(model, data, geom, gdata, q, False)
+    hits = [
+        geom.geometryObjects[p.first].name
+        for p, r in zip(geom.collisionPairs, gdata.collisionResults, strict=True)
+        if r.isCollision()
+    ]
+    assert not hits, f"links in the object: {hits}"
+    # Fingertip spheres: their centres at least rho (less the tolerance) outside the surface.
+    signed = trimesh.proximity.signed_distance(mesh, (np.array(centres) - T[:3, 3]) @ T[:3, :3])
+    radii = np.array([hand.fingers[f].tip_radius for f in fingers])
+    assert np.all(signed + radii <= TOL), f"fingertip sinks {np.max(signed + radii) * 1e3:.3f} mm"
+
+    # The forces balance the weight at the centre of mass.
+    f = grasp.forces
+    com = T[:3, :3] @ mesh.center_mass + T[:3, 3]
+    weight = mass * GRAVITY
+    force_residual = f.sum(axis=0) + weight
+    moment_residual = np.cross(c.points - com, f).sum(axis=0)
+    scale = np.linalg.norm(weight)
+    assert np.linalg.norm(force_residual) <= 1e-6 * max(scale, np.abs(f).max())
+    assert np.linalg.norm(moment_residual) <= 1e-6 * max(scale, np.abs(f).max()) * 0.1
+
+    # Inside the friction cones (of the normals the plan used).
+    fn = np.einsum("ij,ij->i", f, c.normals)
+    ft = np.linalg.norm(f - fn[:, None] * c.normals, axis=1)
+    assert np.all(ft <= c.mu * fn + 1e-6), "force outside its friction cone"
+
+    # Torques: rnea with the reactions -f_i applied to the fingertip links, within the limits.
+    fext = [pin.Force.Zero() for _ in range(model.njoints)]
+    for i, name in enumerate(fingers):
+        fid = model.getFrameId(hand.fingers[name].tip_frame)
+        jid = model.frames[fid].parentJoint
+        oMi = data.oMi[jid]
+        local_force = oMi.rotation.T @ (-f[i])
+        lever = oMi.rotation.T @ (c.points[i] - oMi.translation)
+        fext[jid] += pin.Force(local_force, np.cross(lever, local_force))
+    zero = np.zeros(model.nv)
+    tau = pin.rnea(model, model.createData(), q, zero, zero, fext)
+    np.testing.assert_allclose(grasp.torques, tau, atol=1e-9)
+    assert np.all(np.abs(tau) <= hand.torque_limits * (1 + 1e-6)), "a joint torque exceeds its limit"
+
+
+@pytest.mark.parametrize("name", ["sphere", "box", "cylinder"])
+@pytest.mark.parametrize("method", ["incircle", "socp"])
+def test_planned_grasps_verify_without_vision(hand, name, method):
+    mesh = graspopt.load_object(name)
+    result = plan(hand, mesh, mass=MASS, method=method, use_vision=False, n_candidates=2000, max_grasps=3)
+    assert len(result) >= 1, result.reason
+    for grasp in result:
+        verify_grasp(hand, mesh, grasp)
+        # Without vision the plan's normals are the mesh's.
+        np.testing.assert_allclose(grasp.contacts.normals, grasp.true_normals, atol=1e-12)
+    scores = [g.score for g in result]
+    assert scores == sorted(scores, reverse=True), "grasps are not best first"
+
+
+def test_planned_grasps_with_vision_use_measured_normals(hand):
+    mesh = graspopt.load_object("box")
+    result = plan(hand, mesh, mass=MASS, method="incircle", use_vision=True, n_candidates=2000, max_grasps=2)
+    assert len(result) >= 1, result.reason
+    for grasp in result:
+        verify_grasp(hand, mesh, grasp)
+        assert grasp.measurements is not None and len(grasp.measurements) == 3
+        error = np.degrees(np.arccos(np.clip(np.einsum("ij,ij->i", grasp.contacts.normals,
+                                                       grasp.true_normals), -1, 1)))
+        # Measured, not copied: noisy at the default 0.2 px, yet within a couple of degrees.
+        assert np.all(error > 0) and np.all(error < 3.0)
+
+
+def test_incircle_grasp_forces_are_the_paper_rule(hand):
+    mesh = graspopt.load_object("sphere")
+    grasp = plan(hand, mesh, mass=MASS, use_vision=False, n_candidates=1500, max_grasps=1)[0]
+    ic = graspopt.incircle_grasp(grasp.contacts)
+    com = grasp.object_pose[:3, 3]
+    weight = MASS * GRAVITY
+    wrench = np.concatenate([weight, np.cross(com, weight)])
+    np.testing.assert_allclose(grasp.forces, ic.forces(wrench, grasp.intensity), atol=1e-9)
+    interval = grasp.metrics["intensity_interval"]
+    assert interval["lo"] <= grasp.intensity <= interval["hi"]
+
+
+def test_metrics_are_consistent(hand):
+    mesh = graspopt.load_object("cylinder")
+    grasp = plan(hand, mesh, mass=MASS, use_vision=False, n_candidates=1500, max_grasps=1)[0]
+    m = grasp.metrics
+    assert m["friction_margin"] == pytest.approx(grasp.contacts.friction_margin(grasp.forces).min())
+    ratio = np.abs(grasp.torques) / hand.torque_limits
+    assert m["torque_margin"] == pytest.approx(1 - ratio.max())
+    assert m["ferrari_canny"] > 0
+    assert m["weight_multiple"]["min"] >= 1.0  # it holds its own weight in every axis direction
+
+
+def test_object_too_large_or_too_small_gives_a_reason(hand):
+    huge = trimesh.creation.box(extents=(0.6, 0.6, 0.6))
+    result = plan(hand, huge, mass=MASS, use_vision=False)
+    assert len(result) == 0 and "too large" in result.reason
+    tiny = trimesh.creation.icosphere(2, radius=0.004)
+    result = plan(hand, tiny, mass=MASS, use_vision=False)
+    assert len(result) == 0 and "too small" in result.reason
+
+
+def test_heavy_object_is_infeasible_with_a_reason(hand):
+    result = plan(hand, graspopt.load_object("box"), mass=50.0, use_vision=False, n_candidates=1000,
+                  max_evaluations=15)
+    assert len(result) == 0 and result.reason
+    assert any("torque limit" in why for why in result.rejections), result.rejections
+
+
+def test_bad_arguments(hand):
+    mesh = graspopt.load_object("box")
+    with pytest.raises(graspopt.GraspError, match="incircle"):
+        plan(hand, mesh, method="magic")
+    with pytest.raises(graspopt.GraspError, match="mass"):
+        plan(hand, mesh, mass=-1.0)
+    with pytest.raises(graspopt.GraspError, match="gravity"):
+        plan(hand, mesh, gravity=(0.0, np.nan, 0.0))
+
+
+def test_trifinger_plans_without_vision():
+    hand = graspopt.load_hand("trifinger")
+    mesh = graspopt.load_object("box")
+    with pytest.raises(graspopt.GraspError, match="use_vision"):
+        plan(hand, mesh, use_vision=True)
+    result = plan(hand, mesh, mass=MASS, use_vision=False, n_candidates=2000, max_grasps=1)
+    assert len(result) >= 1, result.reason
+    verify_grasp(hand, mesh, result[0])
+
+
+def _cli(*args):
+    return subprocess.run([sys.executable, "-m", "graspopt.cli", *args], capture_output=True, text=True,
+                          timeout=300)
+
+
+def test_cli_missing_object_exits_2_with_one_line():
+    run = _cli("plan", "--object", "missing.stl")
+    assert run.returncode == 2
+    assert "Traceback" not in run.stderr
+    lines = run.stderr.strip().splitlines()
+    assert len(lines) == 1 and "missing.stl" in lines[0]
+
+
+def test_cli_json_output(tmp_path):
+    run = _cli("plan", "--object", "box", "--no-vision", "--candidates", "1000", "--json",
+               "--out", str(tmp_path))
+    assert run.returncode == 0, run.stderr
+    payload = json.loads(run.stdout)
+    assert payload["grasps"], payload["reason"]
+    first = payload["grasps"][0]
+    for key in ("object_pose", "q", "contacts", "forces", "torques", "intensity", "metrics"):
+        assert key in first
+    for key in ("friction_margin", "torque_margin", "intensity_interval", "weight_multiple", "ferrari_canny"):
+        assert key in first["metrics"]
+    assert np.array(first["forces"]).shape == (3, 3)
+    assert (tmp_path / "best_grasp.png").stat().st_size > 10_000
+    json.loads((tmp_path / "plan.json").read_text())
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("method", ["incircle", "socp"])
+def test_random_objects(hand, method):
+    """20 pybullet random objects: most get a grasp, and every grasp verifies."""
+    found = 0
+    for index in range(20):
+        mesh = graspopt.load_object(f"random/{index:03d}")
+        result = plan(hand, mesh, mass=MASS, method=method, use_vision=False, max_grasps=2)
+        found += bool(result)
+        for grasp in result:
+            verify_grasp(hand, mesh, grasp)
+    assert found >= 15
