@@ -35,7 +35,7 @@ def _axis_residual(hand, q, frame, dofs, target):
     return e, de, z @ d
 
 
-def point_finger(hand, q0, finger: str, target, n_starts: int = 6, tol: float = 1e-7):
+def point_finger(hand, q0, finger: str, target, n_starts: int = 4, tol: float = 1e-7):
     """Joint solutions that point a sensing finger's frame ``+z`` axis through ``target``.
 
     Parameters
@@ -48,7 +48,8 @@ def point_finger(hand, q0, finger: str, target, n_starts: int = 6, tol: float = 
     target : (3,) float
         Point in the hand frame.
     n_starts : int
-        Ring-gear starting angles spread over the joint range (two bend starts each).
+        Starts besides ``q0``: the best-pointing postures of a (ring, bend) grid, at distinct ring
+        angles.
     tol : float
         Largest accepted miss distance of the axis, metres.
 
@@ -84,11 +85,10 @@ def point_finger(hand, q0, finger: str, target, n_starts: int = 6, tol: float = 
     def jac(theta):
         return _axis_residual(hand, with_joints(theta), spec.tip_frame, dofs, target)[1]
 
-    starts = [np.clip(q[dofs], lo, hi)]
-    span = np.where(np.isfinite(hi - lo), hi - lo, 2 * np.pi)
-    for ring in np.linspace(0.0, 1.0, n_starts, endpoint=False):
-        for bend in (0.25, 0.6):
-            starts.append(lo + np.array([ring + 0.5 / n_starts, bend] + [0.5] * (len(dofs) - 2)) * span)
+    starts = [
+        np.clip(q[dofs], lo, hi),
+        *_grid_starts(hand, q, spec.tip_frame, dofs, lo, hi, target, n_starts),
+    ]
     solutions, best = [], np.inf
     for start in starts:
         sol = least_squares(
@@ -103,6 +103,31 @@ def point_finger(hand, q0, finger: str, target, n_starts: int = 6, tol: float = 
         if miss <= tol and in_front and not any(_same_angles(theta, s[dofs], full_turn) for s in solutions):
             solutions.append(qq)
     return solutions, best
+
+
+def _grid_starts(hand, q, frame, dofs, lo, hi, target, n_starts, grid=(36, 9)):
+    """Starting joint values: the grid postures whose axis passes closest to ``target`` in front."""
+    lo_g = np.where(np.isfinite(lo), lo, -np.pi)
+    hi_g = np.where(np.isfinite(hi), hi, np.pi)
+    rings = np.linspace(lo_g[0], hi_g[0], grid[0], endpoint=hi_g[0] - lo_g[0] < 2 * np.pi - 1e-9)
+    bends = np.linspace(lo_g[1], hi_g[1], grid[1] + 2)[1:-1]
+    scored = []
+    for ring in rings:
+        for bend in bends:
+            qq = q.copy()
+            qq[dofs[:2]] = ring, bend
+            T = hand.frame_pose(qq, frame)
+            d = target - T[:3, 3]
+            along = T[:3, 2] @ d
+            if along > 0:
+                scored.append((float(np.linalg.norm(d - along * T[:3, 2])), ring, bend))
+    starts = []
+    for _, ring, bend in sorted(scored):
+        if all(abs(np.angle(np.exp(1j * (ring - s[0])))) > np.radians(20) for s in starts):
+            starts.append(np.clip(np.r_[ring, bend, q[dofs[2:]]], lo, hi))
+        if len(starts) == n_starts:
+            break
+    return starts
 
 
 def _same_angles(a, b, full_turn, atol=1e-4) -> bool:
@@ -179,7 +204,6 @@ def aim_sensors(
         return q0, False, f"unreachable: the laser cannot point at the target within its limits ({detail})"
     eye_dofs = np.asarray(hand.finger_dofs("eye"))
     eye_q = _eye_candidates(hand, q0, eye_dofs, eye_grid)
-    eye_q.extend(point_finger(hand, q0, "eye", target)[0])
     eye_poses = np.array([hand.frame_pose(q, camera_frame) for q in eye_q])
     caster = RayCaster(mesh) if mesh is not None else None
     normal = None
