@@ -153,9 +153,10 @@ def aim_sensors(
     The laser finger solves ``e(theta) = 0`` exactly (module docstring). The eyed finger needs only
     to see the target: pointing its optical axis at it too would, on a hand whose sensing fingers
     share one geometry, put the camera in one of the laser's light planes (no triangulation), so
-    its two joints are chosen on a grid over their limits (refined by the exact pointing solutions)
-    for the largest angle between the line of sight and both light planes, with the target inside
-    the image.
+    its two joints are chosen on a grid over their limits (``eye_grid``) for the largest angle
+    between the line of sight and both light planes, with the target inside the image and the
+    camera on the lit side of the surface; the best ``max_checks`` are checked in turn against
+    the mesh (occlusion, grazing, a noise-free measurement).
 
     Parameters
     ----------
