@@ -19,6 +19,8 @@ import time
 from collections import defaultdict
 from pathlib import Path
 
+import numpy as np
+
 import graspopt
 from benchmarks.timing import format_row
 
@@ -123,15 +125,16 @@ def main(argv=None) -> int:
                 if method == "incircle" and not use_vision and grasps:
                     # The sweep wants a grasp that holds as planned: one whose links start clear of
                     # the object if there is one, else fingertip-only contact.
-                    clear = [g for g, (r, _) in zip(grasps, results, strict=True) if r.held]
-                    sweep_grasp = (clear[0], "all") if clear else (grasps[0], "tips")
+                    clear = [(g, r) for g, (r, _) in zip(grasps, results, strict=True) if r.held]
+                    sweep_grasp = (*clear[0], "all") if clear else (grasps[0], tips[0][0], "tips")
                 print(f"{name:12s} {method:8s} {normals:8s} planned {len(grasps)} held {held} "
                       f"clean {clean} held (tips only) {held_tips}", flush=True)
         if sweep_grasp is not None:
-            grasp, collision = sweep_grasp
+            grasp, held_as_planned, collision = sweep_grasp
             g_min, bracket, note = _threshold(hand, mesh, grasp, collision)
             sweep.append({"object": name, "g_min": g_min, "g_planned": grasp.intensity, "bracket": bracket,
-                          "collision": collision, "note": note})
+                          "collision": collision, "note": note,
+                          "normal_error": _angle_deg(held_as_planned.contact_normals, grasp.true_normals)})
     elapsed = time.perf_counter() - t_start
 
     if times:
@@ -144,6 +147,12 @@ def main(argv=None) -> int:
     args.out.write_text(text)
     print(f"wrote {args.out}")
     return 0
+
+
+def _angle_deg(a, b) -> float:
+    """Largest angle between corresponding rows of two (n, 3) unit-vector arrays, degrees."""
+    cosines = np.clip(np.einsum("ij,ij->i", a, b), -1.0, 1.0)
+    return float(np.degrees(np.arccos(cosines)).max())
 
 
 def _rate(held, total):
@@ -192,8 +201,10 @@ def _report(rows, totals, sweep, times, elapsed, args):
               "Best incircle grasp (true normals) re-driven at intensity g with the incircle internal "
               f"forces; bisection over [{SWEEP_RANGE[0]:g}, {SWEEP_RANGE[1]:g}] g_min in {SWEEP_STEPS} "
               "steps. g* is where the simulated object stops holding.", "",
-              "| object | g_min (N) | planned g (N) | contact | g*/g_min | note |",
-              "| --- | --- | --- | --- | --- | --- |"]
+              "*normal error*: largest angle between MuJoCo's contact normal on the collision geometry "
+              "(convex pieces) and the mesh normal the plan used, at the planned intensity.", "",
+              "| object | g_min (N) | planned g (N) | contact | normal error (deg) | g*/g_min | note |",
+              "| --- | --- | --- | --- | --- | --- | --- |"]
     ratios = []
     for s in sweep:
         if s["bracket"] is None:
@@ -205,8 +216,8 @@ def _report(rows, totals, sweep, times, elapsed, args):
                 ratios.append(0.5 * (lo + hi))
         g_min = "-" if s["g_min"] is None else f"{s['g_min']:.3f}"
         g_planned = "-" if s["g_planned"] is None else f"{s['g_planned']:.2f}"
-        lines.append(f"| {s['object']} | {g_min} | {g_planned} | {s['collision']} | {bracket} | "
-                     f"{s['note']} |")
+        lines.append(f"| {s['object']} | {g_min} | {g_planned} | {s['collision']} | "
+                     f"{s['normal_error']:.1f} | {bracket} | {s['note']} |")
     if ratios:
         lines += ["", f"Median g*/g_min over {len(ratios)} objects: {statistics.median(ratios):.3f} "
                   f"(range {min(ratios):.3f} - {max(ratios):.3f})."]

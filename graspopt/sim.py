@@ -118,6 +118,10 @@ class HoldResult:
     contact_points : (3, 3) float
         Force-weighted mean contact point of each finger over the same window; the planned point
         for a finger out of contact.
+    contact_normals : (3, 3) float
+        Force-weighted mean unit contact normal of each finger (into the object) as MuJoCo's
+        collision of the fingertip with the object's collision geometry gives it; the planned
+        normal for a finger out of contact.
     in_contact : (3,) bool
         Whether each finger touched the object at the end.
     other_contacts : dict
@@ -154,6 +158,7 @@ class HoldResult:
     rotation_deg: float
     contact_forces: np.ndarray
     contact_points: np.ndarray
+    contact_normals: np.ndarray
     in_contact: np.ndarray
     other_contacts: dict
     initial_penetration: dict
@@ -196,7 +201,7 @@ def _convex_pieces(mesh, decomposition: str) -> tuple[list[tuple[np.ndarray, np.
             result = ([(np.asarray(hull.vertices), np.asarray(hull.faces))], label)
         else:
             coacd.set_log_level("error")
-            # Coarser than CoACD's defaults (about 1 s instead of 20 s for a 200-vertex object):
+            # Coarser than CoACD's defaults (2-3 s instead of 20-30 s for a 200-vertex object):
             # a concavity of 8 % of the object's size is below what a 9 mm fingertip resolves.
             # Remeshing is needed only for meshes that are not closed manifolds.
             parts = coacd.run_coacd(
@@ -387,15 +392,35 @@ def _descends(model, body: int, root: int) -> bool:
 # Reading contacts.
 
 
-def _object_contacts(sim: _Sim, n_fingers: int):
-    """Per-finger force on the object (n, 3), force-weighted points (n, 3), weights (n,), others, depth."""
+@dataclass
+class _Tally:
+    """Contacts with the object, per grasping finger, summed over one or more readings."""
+
+    forces: np.ndarray  # (n, 3) force on the object
+    points: np.ndarray  # (n, 3) sum of |f| x contact point
+    normals: np.ndarray  # (n, 3) sum of |f| x normal into the object
+    weights: np.ndarray  # (n,) sum of |f|
+    others: dict  # MuJoCo body id -> sum of |f| for links that are not grasping fingertips
+
+    @classmethod
+    def zeros(cls, n: int) -> _Tally:
+        return cls(np.zeros((n, 3)), np.zeros((n, 3)), np.zeros((n, 3)), np.zeros(n), {})
+
+    def add(self, other: _Tally) -> None:
+        self.forces += other.forces
+        self.points += other.points
+        self.normals += other.normals
+        self.weights += other.weights
+        for body, value in other.others.items():
+            self.others[body] = self.others.get(body, 0.0) + value
+
+
+def _object_contacts(sim: _Sim, n_fingers: int) -> tuple[_Tally, float]:
+    """The current contacts with the object, and the deepest penetration (m)."""
     import mujoco
 
     model, data = sim.model, sim.data
-    forces = np.zeros((n_fingers, 3))
-    moments = np.zeros((n_fingers, 3))
-    weights = np.zeros(n_fingers)
-    others: dict[int, float] = {}
+    tally = _Tally.zeros(n_fingers)
     depth = 0.0
     wrench = np.zeros(6)
     for k in range(data.ncon):
@@ -406,21 +431,23 @@ def _object_contacts(sim: _Sim, n_fingers: int):
         mujoco.mj_contactForce(model, data, k, wrench)
         # The contact frame's rows are the normal (from geom1 to geom2) and two tangents; the force
         # is the one geom1 exerts on geom2.
-        f = np.asarray(con.frame).reshape(3, 3).T @ wrench[:3]
+        frame = np.asarray(con.frame).reshape(3, 3)
+        f, normal = frame.T @ wrench[:3], frame[0].copy()
         hand_geom = g1 if g2 in sim.object_geoms else g2
         if hand_geom == g2:
-            f = -f
+            f, normal = -f, -normal
         depth = max(depth, -float(con.dist))
         body = int(model.geom_bodyid[hand_geom])
+        w = float(np.linalg.norm(f))
         finger = sim.finger_of_body.get(body)
         if finger is None:
-            others[body] = others.get(body, 0.0) + float(np.linalg.norm(f))
+            tally.others[body] = tally.others.get(body, 0.0) + w
             continue
-        forces[finger] += f
-        w = float(np.linalg.norm(f))
-        moments[finger] += w * np.asarray(con.pos)
-        weights[finger] += w
-    return forces, moments, weights, others, depth
+        tally.forces[finger] += f
+        tally.points[finger] += w * np.asarray(con.pos)
+        tally.normals[finger] += w * normal
+        tally.weights[finger] += w
+    return tally, depth
 
 
 def _initial_penetration(sim: _Sim) -> dict:
@@ -610,10 +637,7 @@ def simulate_hold(
     average_from = chunks - max(1, round(_AVERAGE_FRACTION * chunks))
     quat_planned = _quat_wxyz(pose[:3, :3])
     n = 3
-    sum_forces = np.zeros((n, 3))
-    sum_moments = np.zeros((n, 3))
-    sum_weights = np.zeros(n)
-    other_sum: dict[int, float] = {}
+    window = _Tally.zeros(n)
     averaged = 0
     slip = rotation = depth = 0.0
     last_weights = np.zeros(n)
@@ -632,15 +656,11 @@ def simulate_hold(
         slip = max(slip, float(np.linalg.norm(data.xipos[sim.object_body] - com)))
         # Angle between two unit quaternions: 2 acos |<q0, q>|.
         rotation = max(rotation, math.degrees(2.0 * math.acos(min(1.0, abs(float(quat_planned @ quat))))))
-        forces, moments, weights, others, d = _object_contacts(sim, n)
+        now, d = _object_contacts(sim, n)
         depth = max(depth, d)
-        last_weights = weights
+        last_weights = now.weights
         if k >= average_from:
-            sum_forces += forces
-            sum_moments += moments
-            sum_weights += weights
-            for body, value in others.items():
-                other_sum[body] = other_sum.get(body, 0.0) + value
+            window.add(now)
             averaged += 1
         if slip > _DROPPED:
             break
@@ -648,14 +668,14 @@ def simulate_hold(
     steps_done = chunks_done * chunk
     time_held = steps_done * timestep
     dropped = slip > _DROPPED
-    if averaged:
-        mean_forces = sum_forces / averaged
-    else:
-        mean_forces = np.zeros((n, 3))
+    mean_forces = window.forces / max(averaged, 1)
     points = np.array(grasp.contacts.points, dtype=float)
-    touched = sum_weights > 0
-    points[touched] = sum_moments[touched] / sum_weights[touched, None]
-    other_contacts = {model.body(b).name: v / max(averaged, 1) for b, v in other_sum.items()}
+    normals = np.array(grasp.contacts.normals, dtype=float)
+    touched = window.weights > 0
+    points[touched] = window.points[touched] / window.weights[touched, None]
+    summed = window.normals[touched]
+    normals[touched] = summed / np.linalg.norm(summed, axis=1, keepdims=True)
+    other_contacts = {model.body(b).name: v / max(averaged, 1) for b, v in window.others.items()}
     slip_mm, rotation_deg = slip * 1e3, rotation
     held = (not dropped) and slip_mm <= HOLD_TOLERANCE_MM and rotation_deg <= HOLD_TOLERANCE_DEG
     if held:
@@ -678,6 +698,7 @@ def simulate_hold(
         rotation_deg=rotation_deg,
         contact_forces=mean_forces,
         contact_points=points,
+        contact_normals=normals,
         in_contact=last_weights > 0,
         other_contacts=other_contacts,
         initial_penetration=initial,

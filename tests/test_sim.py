@@ -155,8 +155,11 @@ def test_simulated_contact_forces_match_the_plan(holds, grasps, shape, method):
     scale = np.linalg.norm(grasp.forces, axis=1).max()
     error = np.linalg.norm(result.contact_forces - grasp.forces, axis=1).max()
     assert error <= 0.05 * scale, (error, scale)
-    # The contacts stay within 1.5 mm of where they were planned (the box turns by half a degree).
+    # The contacts stay within 1.5 mm of where they were planned (the box turns by half a degree),
+    # and MuJoCo's normals within 2 degrees of the planned ones (the sphere is a polyhedron).
     assert np.linalg.norm(result.contact_points - grasp.contacts.points, axis=1).max() < 1.5e-3
+    cosines = np.einsum("ij,ij->i", result.contact_normals, grasp.contacts.normals)
+    assert np.degrees(np.arccos(np.clip(cosines, -1.0, 1.0))).max() < 2.0
 
 
 @pytest.mark.parametrize("shape", ["sphere", "box"])
