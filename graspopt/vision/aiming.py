@@ -10,8 +10,9 @@ frame at ``o(theta)`` with axis ``z(theta)``, the residual is the part of ``d = 
 
 with ``(v_j, omega_j)`` the columns of the world-aligned frame Jacobian; bounded least squares
 (``scipy.optimize.least_squares``, trust-region reflective, within the joint limits) from several
-starts finds the solutions with ``e = 0`` and ``z . d > 0``. The laser aims its beam, the eyed finger
-its optical axis (the target then sits at the principal point).
+starts finds the solutions with ``e = 0`` and ``z . d > 0`` (:func:`point_finger`). The laser aims
+its beam that way; the eyed finger is placed by a search over its joint grid instead (see
+:func:`aim_sensors`).
 """
 
 from __future__ import annotations
