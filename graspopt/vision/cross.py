@@ -120,13 +120,22 @@ def _invalid(reason: str, stripes=None, **known) -> CrossMeasurement:
 class RayCaster:
     """First-hit ray queries on one mesh (trimesh; embreex when installed).
 
-    Holds the mesh arrays once, so that repeated queries skip trimesh's cache checks.
+    Holds the mesh arrays once, so that repeated queries skip trimesh's cache checks. Directions
+    must be unit vectors.
     Warns (``RuntimeWarning``) when only trimesh's pure-Python backend is available.
     """
 
     def __init__(self, mesh):
         self.intersector = mesh.ray
-        if not type(self.intersector).__module__.endswith("ray_pyembree"):
+        self._first = self.intersector.intersects_first
+        if type(self.intersector).__module__.endswith("ray_pyembree"):
+            # trimesh's embree wrapper re-validates its cached scene on every query; holding the
+            # scene's own entry point (same call, float64 origins re-centred before the float32
+            # cast) saves that per-call overhead.
+            scene = getattr(self.intersector, "_scene", None)
+            if callable(getattr(scene, "run", None)):
+                self._first = scene.run
+        else:
             warnings.warn(
                 "ray queries use trimesh's pure-Python backend, about 100x slower: pip install embreex",
                 RuntimeWarning,
@@ -153,7 +162,7 @@ class RayCaster:
         """
         points = np.full(origins.shape, np.nan)
         distance = np.full(len(origins), np.inf)
-        tri = np.asarray(self.intersector.intersects_first(origins, directions))
+        tri = np.asarray(self._first(origins, directions))
         hit = np.flatnonzero(tri >= 0)
         if len(hit):
             # The hit, recomputed in float64 on the triangle's plane (embree works in float32).
