@@ -340,6 +340,17 @@ def test_pure_python_ray_backend_works_with_a_warning():
         measure_cross(sphere, laser, cam)  # embree: no warning
 
 
+def test_moving_the_mesh_is_seen_by_the_next_measurement():
+    """The per-mesh ray cache follows edits of the mesh (it is keyed on the mesh's data)."""
+    box = load_object("box")
+    laser, cam = rig_poses([0.03, 0.0, 0.0], [-1, 0, 0], 0.1, 0.05)
+    before = measure_cross(box, laser, cam)
+    box.apply_translation([-0.004, 0.0, 0.0])
+    after = measure_cross(box, laser, cam)
+    assert before.valid and after.valid
+    assert after.range - before.range == pytest.approx(0.004, abs=1e-9)
+
+
 # -------------------------------------------------------------------------------- posture
 
 
