@@ -5,8 +5,7 @@ the centre of the grasping fingers' common workspace, three surface points, one 
 finger, each reachable by fingertip inverse kinematics, with the true inward normals of the faces
 they lie on. Only force-closure triples (positive Ferrari–Canny epsilon at the friction
 coefficient ``closure_mu``, 0.5 by default) are kept, a property of the geometry alone, so no
-force method is favoured by the selection. The hand's other links are not checked for collision
-with the object: the benchmark compares force distributions, not reach.
+force method is favoured by the selection. No hand link may intersect the object.
 
 A *cell* crosses a geometry with a friction coefficient ``mu``, a load (the object's mass, its
 weight acting at the centre of mass along ``-z`` of the hand frame) and a normal-noise level. The
@@ -27,6 +26,7 @@ from __future__ import annotations
 import functools
 import hashlib
 import math
+from collections import Counter
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 
@@ -37,10 +37,15 @@ __all__ = ["SETTINGS", "VISION", "Cell", "Geometry", "Problem", "Settings", "Tes
 #: The noise level that means "normals measured by the hand's vision sensor".
 VISION = "vision"
 
-# Surface points sampled per attempt, and attempts per geometry, before giving up.
+# Placements, surface points and triples per placement, and IK calls per geometry before giving up.
+_PLACEMENTS = 24
 _SURFACE_SAMPLES = 1500
 _TRIPLES_PER_ATTEMPT = 64
-_MAX_IK_TRIES = 40
+_MAX_IK_TRIES = 120
+# Primitives whose true normals are analytic (graspopt.objects.true_normal); elsewhere face normals.
+_ANALYTIC = ("sphere", "cylinder", "capsule")
+# Fingertip penetration into the object allowed by the collision check, metres.
+_TIP_PENETRATION = 5e-4
 # Contacts closer than this beyond two tip radii would make the fingertips collide, metres.
 _TIP_CLEARANCE = 0.004
 # Fingertip positions sampled per finger to find the common workspace.
@@ -122,7 +127,7 @@ SETTINGS = {
     "tiny": Settings(
         name="tiny",
         hands=("paper",),
-        objects=("box", "sphere"),
+        objects=("cylinder", "box"),
         samples=1,
         mus=(0.5, 0.8),
         loads=(0.1,),
@@ -335,12 +340,16 @@ def make_geometry(hand_name: str, object_name: str, sample: int, seed: int = 0,
                   closure_mu: float = 0.5) -> Geometry:
     """Generate the ``sample``-th contact triple of an object in a hand, deterministically.
 
-    The object is placed with its centre of mass at the workspace centre in a random orientation
-    (one of three tilts, a random yaw). Surface points are sampled uniformly (trimesh); a point is a
-    candidate for a finger when the fingertip centre it needs, ``p - rho a`` (tip radius ``rho``,
-    inward normal ``a``), lies near that finger's sampled workspace. Random triples, one candidate per
-    finger, with room for the fingertips and a positive Ferrari–Canny epsilon at ``closure_mu``,
-    go to the hand's IK; the first one it reaches within tolerance is the geometry.
+    The object is placed in a random orientation (one of three tilts, a random yaw) with its centre
+    of mass above the workspace centre, lifted by a random fraction of its own half-height (low
+    placements put the object through the fingers' proximal links). Surface points are sampled
+    uniformly (trimesh); a point is a candidate for a finger when the fingertip centre it needs,
+    ``p - rho a`` (tip radius ``rho``, inward normal ``a``), lies near that finger's sampled
+    workspace. Random triples, one candidate per finger, with room for the fingertips and a positive
+    Ferrari–Canny epsilon (4-edge pyramids inscribed in the cones of ``closure_mu``, so the triple is
+    force closure with the cones too), go to the hand's IK; the first one it reaches within
+    tolerance with no hand link intersecting the object and no fingertip sinking into it (coal, via
+    the planner's collision check) is the geometry.
 
     Returns
     -------
@@ -352,6 +361,7 @@ def make_geometry(hand_name: str, object_name: str, sample: int, seed: int = 0,
     import graspopt
     from graspopt.metrics import ferrari_canny
     from graspopt.objects import true_normal
+    from graspopt.planner import _CollisionChecker, _tip_penetration
 
     hand = load_hand(hand_name)
     mesh = load_object(object_name)
@@ -359,47 +369,63 @@ def make_geometry(hand_name: str, object_name: str, sample: int, seed: int = 0,
     rng = np.random.default_rng(_stable_seed("geometry", seed, hand_name, object_name, sample))
     radii = np.array([hand.fingers[f].tip_radius for f in fingers])
     min_gap = 2 * radii.max() + _TIP_CLEARANCE
+    com_local = np.asarray(mesh.center_mass, dtype=float)
     ik_tries = 0
-    last_reason = "no surface point within reach of every finger"
-    for _attempt in range(6):
+    reasons = Counter()
+    for _attempt in range(_PLACEMENTS):
         R = _rotation_z_tilt(rng.uniform(0, 2 * math.pi), int(rng.integers(3)))
+        heights = (np.asarray(mesh.vertices) - com_local) @ R[2]
         pose = np.eye(4)
         pose[:3, :3] = R
-        pose[:3, 3] = centre - R @ np.asarray(mesh.center_mass, dtype=float)
+        pose[:3, 3] = centre - R @ com_local
+        pose[2, 3] += rng.uniform(0.0, 0.5) * float(np.ptp(heights))
         local, faces = trimesh.sample.sample_surface(mesh, _SURFACE_SAMPLES, seed=int(rng.integers(2**31)))
         points = local @ R.T + pose[:3, 3]
-        normals = -np.asarray(mesh.face_normals)[faces] @ R.T
+        if mesh.metadata["graspopt"]["kind"] in _ANALYTIC:
+            normals = true_normal(mesh, points, pose)
+        else:
+            # A sampled point lies on its face: the face's inward normal is the true normal there.
+            normals = -np.asarray(mesh.face_normals)[faces] @ R.T
         candidates = []
         for i, tree in enumerate(trees):
             dist, _ = tree.query(points - radii[i] * normals, distance_upper_bound=_REACH_TOLERANCE)
             candidates.append(np.flatnonzero(np.isfinite(dist)))
         if any(c.size == 0 for c in candidates):
+            reasons["no surface point within reach of every finger"] += 1
             continue
+        checker = None
+        com = R @ com_local + pose[:3, 3]
         idx = np.stack([rng.choice(c, size=_TRIPLES_PER_ATTEMPT) for c in candidates], axis=1)
         for triple in idx:
             P = points[triple]
-            gaps = np.linalg.norm(P - P[[1, 2, 0]], axis=1)
-            if gaps.min() < min_gap:
+            if np.linalg.norm(P - P[[1, 2, 0]], axis=1).min() < min_gap:
                 continue
-            A = true_normal(mesh, P, pose)
-            contacts = graspopt.Contacts(P, A, closure_mu)
-            com = pose[:3, :3] @ np.asarray(mesh.center_mass, dtype=float) + pose[:3, 3]
-            if ferrari_canny(contacts, origin=com) <= 0.0:
-                last_reason = "no force-closure triple among the reachable ones"
+            A = normals[triple]
+            if ferrari_canny(graspopt.Contacts(P, A, closure_mu), facets=4, origin=com) <= 0.0:
+                reasons["no force-closure triple"] += 1
                 continue
             ik_tries += 1
-            q, ok, residual = hand.solve_ik(P, A)
-            if ok:
-                return Geometry(hand_name, object_name, sample, P, A, np.asarray(q, float), pose, com,
-                                float(residual))
-            last_reason = "fingertip IK failed on every force-closure triple"
-            if ik_tries >= _MAX_IK_TRIES:
+            if ik_tries > _MAX_IK_TRIES:
                 break
-        if ik_tries >= _MAX_IK_TRIES:
+            q, ok, residual = hand.solve_ik(P, A)
+            if not ok:
+                reasons["fingertip IK failed"] += 1
+                continue
+            checker = checker or _CollisionChecker(hand, mesh, pose, fingers)
+            if checker.colliding_links(q):
+                reasons["a hand link intersects the object"] += 1
+                continue
+            if _tip_penetration(mesh, pose, hand.fingertip_positions(q), radii).max() > _TIP_PENETRATION:
+                reasons["a fingertip sinks into the object"] += 1
+                continue
+            return Geometry(hand_name, object_name, sample, P, A, np.asarray(q, float), pose, com,
+                            float(residual))
+        if ik_tries > _MAX_IK_TRIES:
             break
     empty = np.zeros((0, 3))
+    why = ", ".join(f"{k} ({v})" for k, v in reasons.most_common(2)) or "no placement"
     return Geometry(hand_name, object_name, sample, empty, empty, np.zeros(0), np.eye(4), np.zeros(3),
-                    reason=last_reason)
+                    reason=why)
 
 
 def perturb_normals(normals: np.ndarray, angle_deg: float, rng: np.random.Generator) -> np.ndarray:

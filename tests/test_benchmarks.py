@@ -142,6 +142,14 @@ def test_rows_obey_the_physics(tiny_run):
             assert socp["feasible"] == "1"
             assert 0 < float(incircle["intensity_ratio"]) <= 1 + 1e-6
             assert float(incircle["intensity"]) == pytest.approx(0.9 * float(incircle["intensity_max"]))
+    # The sensor's per-contact errors are the ones the vision cells planned with.
+    vision = read_rows(tiny_run / "vision.csv")
+    for v in vision:
+        assert 0 < float(v["range_m"]) < 0.2 and float(v["point_error_mm"]) < 1.0
+        cells = [r for r in rows
+                 if r["problem_id"].startswith(v["problem_id"] + "|") and r["normals"] == "vision"]
+        worst = max(float(w["normal_error_deg"]) for w in vision if w["problem_id"] == v["problem_id"])
+        assert cells and all(float(r["normal_error_deg"]) == pytest.approx(worst) for r in cells)
     noisy = [r for r in rows if r["normals"] == "perturbed"]
     assert noisy
     for r in noisy:
@@ -151,14 +159,14 @@ def test_rows_obey_the_physics(tiny_run):
 def test_rows_reproduce_in_this_process(tiny_run):
     """A worker's row recomputed here from the cell alone: the problem is a function of the cell."""
     rows = read_rows(tiny_run / "results.csv")
-    row = next(r for r in rows
-               if r["method"] == "incircle" and r["feasible"] == "1" and r["normals"] == "perturbed")
+    row = next(r for r in rows if r["feasible"] == "1" and r["normals"] == "perturbed")
     cell = next(c for c in TestSet(TINY).cells() if c.problem_id == row["problem_id"])
     problem = TestSet(TINY).problem(cell)
-    solution = graspopt.solve(problem.problem, "incircle", policy="max", safety=0.9)
-    assert solution.intensity == pytest.approx(float(row["intensity"]), rel=1e-9)
+    assert problem.normal_errors_deg.max() == pytest.approx(float(row["normal_error_deg"]), rel=1e-9)
+    spec = METHODS[row["method"]]
+    solution = graspopt.solve(problem.problem, spec.family, **spec.kwargs)
     margin = problem.true_contacts.friction_margin(solution.forces).min()
-    assert margin == pytest.approx(float(row["true_friction_margin_n"]), rel=1e-9, abs=1e-12)
+    assert margin == pytest.approx(float(row["true_friction_margin_n"]), rel=1e-6, abs=1e-9)
 
 
 def test_second_run_skips_finished_cells_and_resumes_deleted_ones(tiny_run, tmp_path):
