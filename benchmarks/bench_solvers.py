@@ -70,6 +70,20 @@ def clarabel_floor(problem, objective):
     return lambda: clarabel.DefaultSolver(P, q, A, b, cones, settings).solve()
 
 
+def daqp_floor(problem, facets):
+    """qpsolvers + DAQP alone on the already-built pyramid QP (min_norm)."""
+    import qpsolvers
+
+    from graspopt.solvers.qp import _pyramid_rows
+
+    jt, grav, lim = problem.limited
+    G_in = np.vstack([_pyramid_rows(problem, facets, False), jt, -jt])
+    h_in = np.r_[np.zeros(problem.n * facets), lim - grav, lim + grav]
+    nx = 3 * problem.n
+    qp = qpsolvers.Problem(np.eye(nx), np.zeros(nx), G_in, h_in, problem.G, -problem.wrench)
+    return lambda: qpsolvers.solve_problem(qp, solver="daqp")
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--random", action="store_true",
@@ -115,6 +129,8 @@ def main(argv=None) -> int:
                                 args.repeat // (1 if solver in ("daqp", "quadprog", "piqp") else 5))
             label = f"{solver} ({sol.status}, |f| {sol.objective:.5g})" if sol.feasible else solver
             print(format_row(label, t, TARGETS["daqp"] if solver == "daqp" else None))
+        print(format_row("qpsolvers + daqp alone (prebuilt matrices)",
+                         median_time(daqp_floor(problem, facets), args.repeat)))
 
     print("\n## incircle (policy max, safety 0.9)")
     sol = gp.solve(problem, "incircle")
