@@ -206,7 +206,10 @@ def friction_interval(manipulating, internal, normals, mu) -> Interval:
             f"manipulating, internal and normals must share an (n, 3) shape, got "
             f"{m.shape}, {d.shape}, {a.shape}"
         )
-    mus = np.broadcast_to(np.asarray(mu, dtype=float), (m.shape[0],))
+    mu_arr = np.asarray(mu, dtype=float)
+    if mu_arr.ndim > 1 or mu_arr.size not in (1, m.shape[0]):
+        raise GraspError(f"mu must be a scalar or have shape ({m.shape[0]},), got {mu_arr.shape}")
+    mus = np.broadcast_to(mu_arr.reshape(-1), (m.shape[0],))
     result = Interval()
     for i in range(m.shape[0]):
         lo, hi = _cone_line(m[i], d[i], a[i], float(mus[i]))

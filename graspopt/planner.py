@@ -262,13 +262,25 @@ def _transform(T, points=None, vectors=None):
     return out if len(out) > 1 else out[0]
 
 
-def _candidate_triples(mesh, pose, ws, hand, n_triples, n_surface, rng):
-    """Random reachable contact triples on the placed mesh: points, normals (into the object)."""
+def _candidate_triples(mesh, pose, ws, hand, n_triples, n_surface, rng, placed=None):
+    """Random reachable contact triples on the placed mesh: points, normals (into the object).
+
+    Given ``placed`` (the mesh at ``pose``, for vision) only points the laser can plausibly light
+    are kept (:func:`graspopt.vision.laser_reachable`), so the sensor is not aimed at hidden
+    contacts.
+    """
     import trimesh
 
     pts, faces = trimesh.sample.sample_surface(mesh, n_surface, seed=int(rng.integers(2**31)))
     normals = -np.asarray(mesh.face_normals)[faces]
     pts, normals = _transform(pose, pts, normals)
+    if placed is not None:
+        from .vision import laser_reachable
+
+        lit = laser_reachable(hand, placed, pts, normals)
+        if not lit.any():
+            return None, None, "no surface point the laser can light in this placement"
+        pts, normals = pts[lit], normals[lit]
     reach_tol = max(1.5 * ws.spacing, 0.003)
     reachable = []
     for i, name in enumerate(ws.fingers):
@@ -501,8 +513,12 @@ def plan(
     poses = _placements(mesh, ws, n_placements)
     per_pose = max(1, n_candidates // len(poses))
     batches, last_reason = [], None
+    # The placed meshes are made once: each one carries its own ray-casting scene.
+    placed_meshes = [mesh.copy().apply_transform(pose) for pose in poses] if use_vision else None
     for k, pose in enumerate(poses):
-        P, A, why = _candidate_triples(mesh, pose, ws, hand, per_pose, max(600, per_pose // 2), rng)
+        placed = placed_meshes[k] if use_vision else None
+        P, A, why = _candidate_triples(mesh, pose, ws, hand, per_pose, max(600, per_pose // 2), rng,
+                                       placed)
         if P is None:
             last_reason = why
             rejections[f"placement: {why}"] += 1
@@ -559,8 +575,7 @@ def plan(
         measurements = None
         used_points, used_normals = points, true_normals
         if use_vision:
-            placed = mesh.copy().apply_transform(pose)
-            measurements, why = _measure(hand, q, placed, points, noise_px, rng,
+            measurements, why = _measure(hand, q, placed_meshes[pose_of[b]], points, noise_px, rng,
                                          aim_sensors, measure_with_hand)
             if measurements is None:
                 rejections[f"vision: {why}"] += 1

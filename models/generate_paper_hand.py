@@ -75,6 +75,10 @@ SENSOR_LINK_LENGTH = 0.020  # bending joint to the sensor housing
 SENSOR_LINK_RADIUS = 0.006
 SENSOR_LINK_MASS = 0.008
 SENSOR_HOUSING = (0.014, 0.016, 0.016)  # box at the distal end holding camera or laser diode
+# Roll of each sensor about its own axis. The laser's cross is turned 45 degrees so that neither
+# light plane contains the camera finger beside it: a camera inside a light plane sees that
+# stripe edge-on and cannot triangulate it.
+SENSOR_ROLL_DEG = {"camera": 0.0, "laser": 45.0}
 SENSOR_HOUSING_MASS = 0.012
 
 # Joint limits: (lower, upper, effort, velocity).
@@ -265,7 +269,10 @@ def _sensor_finger(prefix: str, frame: str) -> str:
     # The sensor looks out of the distal face of its housing, along the link: its axis passes
     # through the bending joint, so ring and bend can aim it at any point of the grasp region.
     sensor_xyz = (0, 0, length + SENSOR_HOUSING[2] / 2)
-    text += _joint(f"{frame}_joint", "fixed", f"{prefix}_link", frame, sensor_xyz, _rpy(_SENSOR_ROTATION))
+    roll = math.radians(SENSOR_ROLL_DEG[frame])
+    c, s = math.cos(roll), math.sin(roll)
+    rotation = _SENSOR_ROTATION @ np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+    text += _joint(f"{frame}_joint", "fixed", f"{prefix}_link", frame, sensor_xyz, _rpy(rotation))
     text += _link(frame)
     return text
 

@@ -205,3 +205,10 @@ def test_interval_intersect_contains_and_dict():
     assert c.contains(4.0) and not c.contains(4.1) and c.contains(1.0 - 1e-13)
     assert b.as_dict() == {"lo": 1.0, "hi": None, "lo_binding": "r", "hi_binding": None, "empty": False}
     assert Interval().as_dict()["lo"] is None and not Interval().empty
+
+
+def test_friction_interval_rejects_a_wrong_mu_shape():
+    from graspopt import GraspError, friction_interval
+
+    with pytest.raises(GraspError, match="mu must be"):
+        friction_interval(np.zeros((3, 3)), np.eye(3), np.eye(3), [0.5, 0.5])

@@ -5,7 +5,7 @@ See :mod:`graspopt.vision.cross` for the sensor model and the paper's range/norm
 for estimating a grasped object's pose from measurements.
 """
 
-from .aiming import aim_sensors, point_finger
+from .aiming import aim_sensors, laser_reachable, point_finger
 from .camera import Camera, look_at, rig_poses
 from .cross import REASONS, CrossMeasurement, RayCaster, measure_cross, measure_with_hand
 from .posture import (
@@ -25,6 +25,7 @@ __all__ = [
     "RayCaster",
     "aim_sensors",
     "estimate_pose",
+    "laser_reachable",
     "look_at",
     "measure_cross",
     "measure_with_hand",

@@ -17,11 +17,13 @@ its beam that way; the eyed finger is placed by a search over its joint grid ins
 
 from __future__ import annotations
 
+import weakref
+
 import numpy as np
 
 from ..errors import GraspError
 from .camera import Camera
-from .cross import RayCaster, measure_cross, sensor_frames
+from .cross import RayCaster, measure_cross, ray_caster, sensor_frames
 
 
 def _axis_residual(hand, q, frame, dofs, target):
@@ -106,22 +108,42 @@ def point_finger(hand, q0, finger: str, target, n_starts: int = 4, tol: float = 
     return solutions, best
 
 
+_POSE_TABLES: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+
+
+def _pose_table(hand, frame: str, dofs, values: np.ndarray) -> np.ndarray:
+    """Poses ``(m, 4, 4)`` of ``frame`` at the joint values ``values (m, 2)`` of ``dofs``, cached.
+
+    A sensing finger's frame moves with its own two joints only (its chain starts at the palm), so
+    the table does not depend on the rest of the configuration or on the target: it is computed
+    once per hand, frame and grid instead of once per aim.
+    """
+    tables = _POSE_TABLES.setdefault(hand, {})
+    key = (frame, tuple(int(d) for d in dofs), values.shape, values.tobytes())
+    table = tables.get(key)
+    if table is None:
+        q = hand.neutral()
+        poses = []
+        for row in values:
+            q[dofs[:2]] = row
+            poses.append(hand.frame_pose(q, frame))
+        table = tables[key] = np.array(poses)
+    return table
+
+
 def _grid_starts(hand, q, frame, dofs, lo, hi, target, n_starts, grid=(36, 9)):
     """Starting joint values: the grid postures whose axis passes closest to ``target`` in front."""
     lo_g = np.where(np.isfinite(lo), lo, -np.pi)
     hi_g = np.where(np.isfinite(hi), hi, np.pi)
     rings = np.linspace(lo_g[0], hi_g[0], grid[0], endpoint=hi_g[0] - lo_g[0] < 2 * np.pi - 1e-9)
     bends = np.linspace(lo_g[1], hi_g[1], grid[1] + 2)[1:-1]
-    scored = []
-    for ring in rings:
-        for bend in bends:
-            qq = q.copy()
-            qq[dofs[:2]] = ring, bend
-            T = hand.frame_pose(qq, frame)
-            d = target - T[:3, 3]
-            along = T[:3, 2] @ d
-            if along > 0:
-                scored.append((float(np.linalg.norm(d - along * T[:3, 2])), ring, bend))
+    values = np.array([(ring, bend) for ring in rings for bend in bends])
+    poses = _pose_table(hand, frame, dofs, values)
+    d = target - poses[:, :3, 3]
+    axis = poses[:, :3, 2]
+    along = np.einsum("ij,ij->i", axis, d)
+    miss = np.linalg.norm(d - along[:, None] * axis, axis=1)
+    scored = [(float(miss[k]), *values[k]) for k in np.flatnonzero(along > 0)]
     starts = []
     for _, ring, bend in sorted(scored):
         if all(abs(np.angle(np.exp(1j * (ring - s[0])))) > np.radians(20) for s in starts):
@@ -205,8 +227,8 @@ def aim_sensors(
         detail = f"closest miss {miss * 1e3:.2f} mm" if np.isfinite(miss) else "it is always behind the laser"
         return q0, False, f"unreachable: the laser cannot point at the target within its limits ({detail})"
     eye_dofs = np.asarray(hand.finger_dofs("eye"))
-    eye_q = _eye_candidates(hand, q0, eye_dofs, eye_grid)
-    eye_poses = np.array([hand.frame_pose(q, camera_frame) for q in eye_q])
+    eye_values = _eye_grid(hand, eye_dofs, eye_grid)
+    eye_poses = _pose_table(hand, camera_frame, eye_dofs, eye_values)
     caster = RayCaster(mesh) if mesh is not None else None
     normal = None
     if mesh is not None:
@@ -235,25 +257,20 @@ def aim_sensors(
                 why, stage = measure_cross(mesh, T_L, T_C, camera=camera, grazing_deg=grazing_deg).reason, 5
             if not why:
                 q = q_laser.copy()
-                q[eye_dofs] = eye_q[k][eye_dofs]
+                q[eye_dofs[:2]] = eye_values[k]
                 return q, True, ""
             failure = max(failure, (stage, why))
     return q0, False, failure[1]
 
 
-def _eye_candidates(hand, q0, eye_dofs, grid):
+def _eye_grid(hand, eye_dofs, grid) -> np.ndarray:
+    """The eyed finger's (ring, bend) grid over its joint limits, ``(grid[0] * grid[1], 2)``."""
     lo, hi = np.asarray(hand.lower)[eye_dofs], np.asarray(hand.upper)[eye_dofs]
     lo = np.where(np.isfinite(lo), lo, -np.pi)
     hi = np.where(np.isfinite(hi), hi, np.pi)
     rings = np.linspace(lo[0], hi[0], grid[0], endpoint=hi[0] - lo[0] < 2 * np.pi - 1e-9)
     bends = np.linspace(lo[1], hi[1], grid[1])
-    out = []
-    for ring in rings:
-        for bend in bends:
-            q = q0.copy()
-            q[eye_dofs[:2]] = ring, bend
-            out.append(q)
-    return out
+    return np.array([(ring, bend) for ring in rings for bend in bends])
 
 
 def view_scores(
@@ -333,3 +350,51 @@ def _check_mesh_views(T_L, T_C, target, grazing_deg, normal, caster):
     if sight @ normal < limit:
         return f"grazing: the camera sees the surface more than {grazing_deg} deg from its normal"
     return ""
+
+
+def laser_reachable(hand, mesh, points, normals, grazing_deg: float = 75.0, max_miss_deg: float = 6.0,
+                    grid: tuple[int, int] = (36, 12)) -> np.ndarray:
+    """Which surface points the laser can plausibly light: a cheap screen before :func:`aim_sensors`.
+
+    For each point, the laser posture on a joint grid whose beam passes nearest the point (by
+    angle) is taken; the point passes when that angle is below ``max_miss_deg``, the beam meets
+    the surface at less than ``grazing_deg`` from the normal, and a ray from the laser to the
+    point hits nothing first. A necessary-condition screen on the grid's resolution, vectorised
+    over the points, so a planner can drop contacts the sensor cannot measure before aiming at
+    them one by one.
+
+    Parameters
+    ----------
+    hand : graspopt.Hand
+        A hand with a ``"laser"`` sensing finger.
+    mesh : trimesh.Trimesh
+        The object in the hand frame.
+    points, normals : (n, 3) float
+        Surface points and their inward unit normals, hand frame.
+
+    Returns
+    -------
+    (n,) bool
+    """
+    points = np.asarray(points, dtype=float)
+    normals = np.asarray(normals, dtype=float)
+    laser_frame, _ = sensor_frames(hand)
+    dofs = np.asarray(hand.finger_dofs("laser"))
+    poses = _pose_table(hand, laser_frame, dofs, _eye_grid(hand, dofs, grid))
+    origins, axes = poses[:, :3, 3], poses[:, :3, 2]  # (m, 3)
+    d = points[:, None, :] - origins[None]  # (n, m, 3)
+    dist = np.linalg.norm(d, axis=2)
+    cos_miss = np.einsum("nmk,mk->nm", d, axes) / np.maximum(dist, 1e-12)
+    # Only postures from which the beam meets the surface on its lit side, off grazing, count.
+    lit = np.einsum("nmk,nk->nm", d, normals) >= np.cos(np.radians(grazing_deg)) * dist
+    cos_miss = np.where(lit, cos_miss, -np.inf)
+    best = np.argmax(cos_miss, axis=1)
+    rows = np.arange(len(points))
+    aimed = cos_miss[rows, best] >= np.cos(np.radians(max_miss_deg))
+    beam = d[rows, best] / dist[rows, best][:, None]
+    ok = aimed.copy()
+    if ok.any():
+        idx = np.flatnonzero(ok)
+        _, hit_distance = ray_caster(mesh).first_hits(origins[best[idx]], beam[idx])
+        ok[idx] = np.abs(hit_distance - dist[idx, best[idx]]) <= 1e-3
+    return ok

@@ -440,7 +440,7 @@
   <joint name="laser_joint" type="fixed">
     <parent link="laser_link"/>
     <child link="laser"/>
-    <origin xyz="0 0 0.028" rpy="0 0 1.57079632679"/>
+    <origin xyz="0 0 0.028" rpy="0 0 2.35619449019"/>
   </joint>
   <link name="laser">
   </link>
