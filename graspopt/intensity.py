@@ -249,16 +249,22 @@ def torque_interval(tau0, tau1, limits, names=None, tol: float = 1e-12) -> Inter
         k = int(np.flatnonzero(~(lim > 0))[0])
         raise GraspError(f"limits[{k}] must be > 0, got {lim[k]}")
     names = [f"#{k}" for k in range(t0.size)] if names is None else list(names)
-    result = Interval()
-    for k in range(t0.size):
-        if not math.isfinite(lim[k]):
-            continue
-        label = f"torque limit of joint '{names[k]}'"
-        if abs(t1[k]) <= tol * max(1.0, lim[k]):
-            ok = abs(t0[k]) <= lim[k] * (1 + 1e-12)
-            piece = Interval(-math.inf, math.inf) if ok else Interval(math.inf, -math.inf, label, label)
-        else:
-            a, b = (-lim[k] - t0[k]) / t1[k], (lim[k] - t0[k]) / t1[k]
-            piece = Interval(min(a, b), max(a, b), label, label)
-        result = result.intersect(piece)
-    return result
+
+    def label(k) -> str:
+        return f"torque limit of joint '{names[k]}'"
+
+    limited = np.isfinite(lim)
+    flat = limited & (np.abs(t1) <= tol * np.maximum(1.0, lim))
+    # A joint the internal forces do not load bounds nothing, unless it is already over its limit.
+    over = flat & (np.abs(t0) > lim * (1 + 1e-12))
+    if over.any():
+        k = int(np.flatnonzero(over)[0])
+        return Interval(math.inf, -math.inf, label(k), label(k))
+    sloped = np.flatnonzero(limited & ~flat)
+    if sloped.size == 0:
+        return Interval()
+    a = (-lim[sloped] - t0[sloped]) / t1[sloped]
+    b = (lim[sloped] - t0[sloped]) / t1[sloped]
+    lows, highs = np.minimum(a, b), np.maximum(a, b)
+    k_lo, k_hi = int(np.argmax(lows)), int(np.argmin(highs))
+    return Interval(float(lows[k_lo]), float(highs[k_hi]), label(sloped[k_lo]), label(sloped[k_hi]))

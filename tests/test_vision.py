@@ -498,3 +498,22 @@ def test_hand_ring_scan_recovers_the_pose_of_a_held_box(paper_hand):
     assert est.converged and est.rank == 6
     t_err, r_err = pose_error(est.pose, true_pose)
     assert t_err <= 1e-3 and np.degrees(r_err) <= 1.0
+
+
+def test_laser_reachable_screens_hidden_faces_and_agrees_with_aiming(paper_hand):
+    from graspopt.vision import laser_reachable
+
+    box = trimesh.creation.box(extents=(0.05, 0.05, 0.04))
+    box.apply_translation((0.0, 0.0, 0.05))  # its top face below the sensors, which look down
+    rng = np.random.default_rng(3)
+    # Points on the bottom face (facing the palm, below every sensor) and on the top face.
+    xy = rng.uniform(-0.02, 0.02, size=(30, 2))
+    bottom = np.c_[xy, np.full(30, 0.03)]
+    top = np.c_[xy, np.full(30, 0.07)]
+    up, down = np.tile([0.0, 0.0, 1.0], (30, 1)), np.tile([0.0, 0.0, -1.0], (30, 1))
+    assert not laser_reachable(paper_hand, box, bottom, up).any()
+    lit = laser_reachable(paper_hand, box, top, down)
+    assert lit.sum() >= 10
+    # A screen, not a verdict: most points it passes are measured by the full aiming.
+    aimed = [aim_sensors(paper_hand, p, mesh=box)[1] for p in top[lit][:10]]
+    assert sum(aimed) >= 7
