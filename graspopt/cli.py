@@ -97,19 +97,26 @@ def _report(grasp, hand, mesh_name, mass, elapsed, result) -> str:
         f"{m['ferrari_canny']:.4f}, holds {wm['min']:.2f} x its weight in the worst axis direction",
     ]
     problem = GraspProblem(c, sol.problem.wrench, hand=hand, q=grasp.q)
-    lines += ["", "The SOCP on the same contacts (exact cones, torque limits):"]
-    for objective in ("max_intensity", "min_max_normal", "min_torque_ratio"):
-        s = solve(problem, "socp", objective=objective)
+    lines += ["", "The SOCP on the same contacts (exact cones, torque limits, all internal forces):"]
+    runs = (
+        ("max_intensity", {"reference": ic.internal}, "strongest grasp, g in the incircle's units"),
+        ("min_max_normal", {}, "smallest largest normal force, N"),
+        ("min_torque_ratio", {}, "smallest largest |tau|/tau_max"),
+    )
+    for objective, extra, meaning in runs:
+        s = solve(problem, "socp", objective=objective, **extra)
         if s.feasible:
-            extra = f", intensity {s.intensity:.4g} N" if s.intensity is not None else ""
             lines.append(
-                f"  {objective:<17} objective {s.objective:9.4g}{extra}, worst torque ratio "
-                f"{s.torque_ratio():.3f}, {s.solve_time * 1e6:.0f} us"
+                f"  {objective:<17} {s.objective:9.4g}  ({meaning}; worst torque ratio "
+                f"{s.torque_ratio():.3f}, {s.solve_time * 1e6:.0f} us)"
             )
         else:
             lines.append(f"  {objective:<17} infeasible ({s.status})")
     if grasp.intensity is not None:
-        lines.append(f"  the paper's incircle rule chose g = {grasp.intensity:.4g} N")
+        lines.append(
+            f"  the paper's incircle rule: g_max = {iv['hi']:.4g} N along its one internal direction, "
+            f"chose g = {grasp.intensity:.4g} N"
+        )
     return "\n".join(lines)
 
 
