@@ -3,9 +3,10 @@
 For each object (trimesh primitives and the pybullet random objects ``random/000`` ...), the planner
 makes up to ``--grasps`` grasps per force method (incircle, SOCP) with the sensor's measured normals
 and with the mesh's true normals; every grasp is held for 2 s by :func:`graspopt.simulate_hold` on
-the true mesh. Then the best incircle grasp of each object (true normals) is re-driven at grasp
-intensities from 2 g_min down to 0.2 g_min, bisecting for where the simulated object starts to slip,
-compared with the planner's friction minimum g_min.
+the true mesh, with every link colliding and with only the fingertips colliding. Then one incircle
+grasp of each object (true normals) is re-driven at grasp intensities between 2 g_min and 0.2 g_min,
+bisecting for where the simulated object starts to slip, compared with the planner's friction
+minimum g_min.
 
 Run ``python -m benchmarks.bench_sim [--objects 10] [--grasps 3]``; writes
 ``benchmarks/results/sim_hold.md``.
@@ -123,18 +124,26 @@ def main(argv=None) -> int:
                     "note": (reason or "") if not grasps else "; ".join(failures),
                 })
                 if method == "incircle" and not use_vision and grasps:
-                    # The sweep wants a grasp that holds as planned: one whose links start clear of
-                    # the object if there is one, else fingertip-only contact.
-                    clear = [(g, r) for g, (r, _) in zip(grasps, results, strict=True) if r.held]
-                    sweep_grasp = (*clear[0], "all") if clear else (grasps[0], tips[0][0], "tips")
+                    # Sweep the first grasp that holds as planned with every link colliding (if any
+                    # does), else the first one: (grasp, its hold with all links, with tips only).
+                    pairs = list(zip(grasps, results, tips, strict=True))
+                    first = next((p for p in pairs if p[1][0].held), pairs[0])
+                    sweep_grasp = (first[0], first[1][0], first[2][0])
                 print(f"{name:12s} {method:8s} {normals:8s} planned {len(grasps)} held {held} "
                       f"clean {clean} held (tips only) {held_tips}", flush=True)
         if sweep_grasp is not None:
-            grasp, held_as_planned, collision = sweep_grasp
-            g_min, bracket, note = _threshold(hand, mesh, grasp, collision)
-            sweep.append({"object": name, "g_min": g_min, "g_planned": grasp.intensity, "bracket": bracket,
-                          "collision": collision, "note": note,
-                          "normal_error": _angle_deg(held_as_planned.contact_normals, grasp.true_normals)})
+            grasp, hold_all, hold_tips = sweep_grasp
+            entry = {"object": name, "g_planned": grasp.intensity}
+            for collision, hold in (("tips", hold_tips), ("all", hold_all)):
+                if not hold.held:
+                    entry[collision] = None
+                    continue
+                g_min, bracket, note = _threshold(hand, mesh, grasp, collision)
+                entry["g_min"] = g_min
+                entry[collision] = {"bracket": bracket, "note": note,
+                                    "normal_error": _angle_deg(hold.contact_normals, grasp.true_normals)}
+            entry.setdefault("g_min", grasp.metrics["intensity_interval"]["lo"])
+            sweep.append(entry)
     elapsed = time.perf_counter() - t_start
 
     if times:
@@ -198,29 +207,40 @@ def _report(rows, totals, sweep, times, elapsed, args):
         lines.append(f"| {r['object']} | {r['method']} | {r['normals']} | {r['planned']} | {r['held']} | "
                      f"{r['clean']} | {r['held_tips']} | {slip} | {r['decomposition']} | {note} |")
     lines += ["", "## Slip threshold against the predicted friction minimum", "",
-              "Best incircle grasp (true normals) re-driven at intensity g with the incircle internal "
+              "Per object, the first incircle grasp (true normals) that holds as planned with every link "
+              "colliding, else the best one, re-driven at intensity g with the incircle internal "
               f"forces; bisection over [{SWEEP_RANGE[0]:g}, {SWEEP_RANGE[1]:g}] g_min in {SWEEP_STEPS} "
               "steps. g* is where the simulated object stops holding.", "",
-              "*normal error*: largest angle between MuJoCo's contact normal on the collision geometry "
-              "(convex pieces) and the mesh normal the plan used, at the planned intensity.", "",
-              "| object | g_min (N) | planned g (N) | contact | normal error (deg) | g*/g_min | note |",
+              "Swept twice: with only the fingertips colliding (the force plan alone) and with every "
+              "link colliding (when the grasp holds that way at its planned intensity). *normal error*: "
+              "largest angle between MuJoCo's contact normal and the mesh normal the plan used, at the "
+              "planned intensity; a large one means another part of the finger touches too.", "",
+              "| object | g_min (N) | planned g (N) | normal error, tips (deg) | g*/g_min, tips "
+              "| normal error, all links (deg) | g*/g_min, all links |",
               "| --- | --- | --- | --- | --- | --- | --- |"]
-    ratios = []
+    ratios = {"tips": [], "all": []}
     for s in sweep:
-        if s["bracket"] is None:
-            bracket = "-"
-        else:
-            lo, hi = s["bracket"]
-            bracket = f"{lo:.3f} - {hi:.3f}"
+        cells = []
+        for collision in ("tips", "all"):
+            entry = s[collision]
+            if entry is None:
+                cells += ["-", "does not hold as planned"]
+                continue
+            if entry["bracket"] is None:
+                cells += [f"{entry['normal_error']:.1f}", entry["note"]]
+                continue
+            lo, hi = entry["bracket"]
+            cells += [f"{entry['normal_error']:.1f}", f"{lo:.3f} - {hi:.3f} {entry['note']}".strip()]
             if lo > 0:
-                ratios.append(0.5 * (lo + hi))
+                ratios[collision].append(0.5 * (lo + hi))
         g_min = "-" if s["g_min"] is None else f"{s['g_min']:.3f}"
         g_planned = "-" if s["g_planned"] is None else f"{s['g_planned']:.2f}"
-        lines.append(f"| {s['object']} | {g_min} | {g_planned} | {s['collision']} | "
-                     f"{s['normal_error']:.1f} | {bracket} | {s['note']} |")
-    if ratios:
-        lines += ["", f"Median g*/g_min over {len(ratios)} objects: {statistics.median(ratios):.3f} "
-                  f"(range {min(ratios):.3f} - {max(ratios):.3f})."]
+        lines.append(f"| {s['object']} | {g_min} | {g_planned} | " + " | ".join(cells) + " |")
+    for collision, label in (("tips", "fingertips only"), ("all", "every link")):
+        values = ratios[collision]
+        if values:
+            lines += ["", f"Median g*/g_min, {label}, over {len(values)} objects: "
+                      f"{statistics.median(values):.3f} (range {min(values):.3f} - {max(values):.3f})."]
     lines += ["", "## Timing", "", "| what | median | target |", "| --- | --- | --- |"]
     if times:
         median = statistics.median(times)
