@@ -13,6 +13,7 @@ from __future__ import annotations
 import math
 import os
 import platform
+import re
 import subprocess
 from collections import defaultdict
 from datetime import datetime, timezone
@@ -277,7 +278,7 @@ def write_report(out_dir, settings, command: str, run_info: dict | None = None, 
     Path
         The report.
     """
-    from .runner import COLUMN_DOCS, read_rows
+    from .runner import COLUMN_DOCS, VISION_COLUMN_DOCS, read_rows
 
     out = Path(out_dir)
     rows = read_rows(out / "results.csv")
@@ -314,7 +315,9 @@ def write_report(out_dir, settings, command: str, run_info: dict | None = None, 
         "*true-feasible* re-checks its forces against the true normals and the torque limits "
         "(planning with measured normals, evaluating with the true ones). The intensity ratio is the "
         "largest grasp intensity the incircle's internal forces allow over the SOCP optimum "
-        "(`socp/max_intensity`) on the same problem: how much the incircle restriction costs.",
+        "(`socp/max_intensity`) on the same problem: how much the incircle restriction costs. "
+        "The vision rows cover only the triples the sensing fingers could measure (see the cells "
+        "without a problem), a different, easier set than the perturbed-normal rows.",
         "",
         "## Methods (cells planned with the true normals)",
         "",
@@ -364,8 +367,9 @@ def write_report(out_dir, settings, command: str, run_info: dict | None = None, 
     missing = defaultdict(int)
     for r in rows:
         if r["method"] == "none":
-            # The kind of failure, without its numbers: the text up to the second colon.
-            missing[":".join(r["status"].split(":")[:2])] += 1
+            # The kind of failure without its numbers: up to the second colon, counts dropped.
+            kind = ":".join(r["status"].split(":")[:2])
+            missing[re.sub(r" \(\d+\)", "", kind)] += 1
     if missing:
         lines += ["", "## Cells without a problem", ""]
         lines += _table(["reason", "cells"], sorted(missing.items(), key=lambda kv: -kv[1]))
@@ -373,8 +377,22 @@ def write_report(out_dir, settings, command: str, run_info: dict | None = None, 
         lines += ["", "## Plots", ""]
         for title, path in plots.items():
             lines += [f"### {title}", "", f"![{title}]({path})", ""]
-    lines += ["", "## CSV schema (results.csv)", ""]
+    lines += [
+        "",
+        "## Reproduce",
+        "",
+        f"`python -m benchmarks --settings {settings.name} --out DIR` with a new `DIR` reruns every cell; "
+        "with this directory it resumes (cells already in `results.csv`, or `results.csv.gz`, are skipped). "
+        "Each problem is generated from generators seeded by the settings' seed and the cell's coordinates, "
+        "so two runs give the same rows except `solve_time_s`; `--scheduler ADDRESS` runs the cells on an "
+        "existing Dask cluster with the same result.",
+        "",
+        "## CSV schema (results.csv)",
+        "",
+    ]
     lines += _table(["column", "meaning (unit)"], [[f"`{k}`", v] for k, v in COLUMN_DOCS.items()])
+    lines += ["", "`vision.csv`, one row per sensor measurement:", ""]
+    lines += _table(["column", "meaning (unit)"], [[f"`{k}`", v] for k, v in VISION_COLUMN_DOCS.items()])
     path = out / "report.md"
     path.write_text("\n".join(lines) + "\n")
     return path

@@ -5,7 +5,9 @@ Schema
 :data:`COLUMNS` fixes the columns of ``results.csv`` (see :data:`COLUMN_DOCS` for each one's
 meaning and unit); :data:`VISION_COLUMNS` those of ``vision.csv`` (one row per sensor measurement).
 Rows are sorted by ``problem_id`` then ``method``, so two runs of the same settings give the same
-file up to the timing column ``solve_time_s``.
+file up to the timing column ``solve_time_s``. Floats are written with ten significant digits.
+``results.csv.gz`` (gzip without a timestamp) is written beside the CSV; a directory holding only
+the archive (the committed full run) is resumed from it.
 
 Execution
 ---------
@@ -19,8 +21,10 @@ already in the file are skipped.
 from __future__ import annotations
 
 import csv
+import gzip
 import math
 import os
+import shutil
 import time
 from collections.abc import Iterable
 from dataclasses import dataclass
@@ -382,18 +386,40 @@ def run_task(settings: Settings, cells: list[Cell]) -> tuple[list[dict], list[di
 
 
 def read_rows(path) -> list[dict]:
-    """Rows of a results CSV as dicts of strings; empty when the file does not exist."""
+    """Rows of a results CSV as dicts of strings, from ``path`` or else ``path.gz``; [] without either."""
     path = Path(path)
-    if not path.exists():
-        return []
-    with path.open(newline="") as fh:
-        return list(csv.DictReader(fh))
+    packed = path.with_name(path.name + ".gz")
+    if path.exists():
+        with path.open(newline="") as fh:
+            return list(csv.DictReader(fh))
+    if packed.exists():
+        with gzip.open(packed, "rt", newline="") as fh:
+            return list(csv.DictReader(fh))
+    return []
 
 
 def _format(value) -> str:
     if isinstance(value, float):
-        return "" if math.isnan(value) else repr(value)
+        # Ten significant digits: far below every tolerance the results are judged by.
+        return "" if math.isnan(value) else f"{value:.10g}"
     return str(value)
+
+
+def _pack(path: Path) -> None:
+    """Write ``path.gz`` next to ``path``, byte-identical for identical contents (no timestamp)."""
+    packed = path.with_name(path.name + ".gz")
+    with path.open("rb") as src, packed.open("wb") as raw, gzip.GzipFile(
+        filename="", mode="wb", fileobj=raw, mtime=0
+    ) as dst:
+        shutil.copyfileobj(src, dst)
+
+
+def _unpack(path: Path) -> None:
+    """Restore ``path`` from ``path.gz`` (a committed run) when only the archive is there."""
+    packed = path.with_name(path.name + ".gz")
+    if not path.exists() and packed.exists():
+        with gzip.open(packed, "rb") as src, path.open("wb") as dst:
+            shutil.copyfileobj(src, dst)
 
 
 def _append(path: Path, columns, rows: list[dict]) -> None:
@@ -473,6 +499,8 @@ def run(
 ) -> dict:
     """Run the sweep into ``out_dir/results.csv`` (and ``vision.csv``), skipping cells already there.
 
+    ``results.csv.gz`` is refreshed at the end; when only it exists, the CSV is restored from it first.
+
     Parameters
     ----------
     settings : Settings or str
@@ -505,6 +533,7 @@ def run(
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     results, vision = out / "results.csv", out / "vision.csv"
+    _unpack(results)
     _check_header(results, COLUMNS)
     _check_header(vision, VISION_COLUMNS)
     done = {r["problem_id"] for r in read_rows(results)}
@@ -546,6 +575,7 @@ def run(
         _append(path, columns, [])  # the header, even when nothing was measured
     _rewrite_sorted(results, COLUMNS, ("problem_id", "method"))
     _rewrite_sorted(vision, VISION_COLUMNS, ("problem_id", "contact"))
+    _pack(results)
     return {
         "cells": total,
         "skipped": total - ran,

@@ -151,7 +151,7 @@ SETTINGS = {
             "box", "cylinder", "sphere", "capsule", "cone", "duck", "bunny",
             *(f"random/{i:03d}" for i in range(0, 500, 40)),
         ),
-        samples=3,
+        samples=5,
         mus=(0.2, 0.3, 0.5, 0.8, 1.0),
         loads=(0.1, 0.4),
         noises=(0.0, 2.0, 5.0, 10.0, VISION),

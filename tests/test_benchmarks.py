@@ -10,6 +10,7 @@ from __future__ import annotations
 import csv
 import math
 import os
+import shutil
 import socket
 import subprocess
 import sys
@@ -186,6 +187,15 @@ def test_second_run_skips_finished_cells_and_resumes_deleted_ones(tiny_run, tmp_
     info = run(TINY, partial, serial=True, progress=False)
     assert info["ran"] == len({r["problem_id"] for r in before}) - len({r["problem_id"] for r in kept}) > 0
     _same_rows(before, read_rows(partial / "results.csv"))
+    # A committed run ships only results.csv.gz: resuming from it runs nothing and restores the CSV.
+    archived = tmp_path / "archived"
+    archived.mkdir()
+    shutil.copy(tiny_run / "results.csv.gz", archived / "results.csv.gz")
+    assert read_rows(archived / "results.csv") == before
+    info = run(TINY, archived, serial=True, progress=False)
+    assert info["ran"] == 0
+    assert (archived / "results.csv").read_bytes() == (tiny_run / "results.csv").read_bytes()
+    assert (archived / "results.csv.gz").read_bytes() == (tiny_run / "results.csv.gz").read_bytes()
 
 
 def test_summary_tables_count_every_method(tiny_run):
