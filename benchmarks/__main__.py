@@ -82,12 +82,20 @@ def main(argv=None) -> int:
     from .runner import read_rows, run
 
     out = args.out or RESULTS_ROOT / name
+    given = argv if argv is not None else sys.argv[1:]
+    command = ("python -m benchmarks " + " ".join(shlex.quote(a) for a in given)).strip()
+    run_file = out / "run.json"
     try:
         _settings_guard(out, settings)
-        info = None
-        if not args.report_only:
+        if args.report_only:
+            # Keep the command and timing of the run that produced the results.
+            saved = json.loads(run_file.read_text()) if run_file.exists() else {}
+            command = saved.get("command", command)
+            info = saved.get("info")
+        else:
             info = run(settings, out, scheduler=args.scheduler, workers=args.workers, serial=args.serial,
                        progress=not args.no_progress)
+            run_file.write_text(json.dumps({"command": command, "info": info}, indent=1) + "\n")
             print(f"{info['ran']} cells run in {info['seconds']:.1f} s, {info['skipped']} already done "
                   f"({info['cells']} in total)")
     except GraspError as exc:
@@ -95,9 +103,7 @@ def main(argv=None) -> int:
         return 2
     rows = read_rows(out / "results.csv")
     plots = make_plots(rows, read_rows(out / "vision.csv"), out)
-    given = argv if argv is not None else sys.argv[1:]
-    command = "python -m benchmarks " + " ".join(shlex.quote(a) for a in given)
-    report = write_report(out, settings, command.strip(), info, plots)
+    report = write_report(out, settings, command, info, plots)
     print(format_headline(headline(rows)))
     print(f"report: {report}")
     return 0

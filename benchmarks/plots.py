@@ -26,8 +26,14 @@ def _rate_plot(plt, rows, axis, key, normals, xlabel, ylabel, path, methods):
     fig, ax = plt.subplots(figsize=(6, 4))
     labels = ["vision" if v == "" else f"{float(v):g}" for v in values]
     x = np.arange(len(values))
-    for m in methods:
-        ax.plot(x, [table[m][v] for v in values], marker="o", label=m)
+    # Vision cells ("" noise) are another set of problems: a separate point, not on the line.
+    levels = [k for k, v in enumerate(values) if v != ""]
+    for i, m in enumerate(methods):
+        ax.plot(x[levels], [table[m][values[k]] for k in levels], marker="o", color=f"C{i}", label=m)
+        if len(levels) < len(values):
+            ax.plot(x[-1], table[m][values[-1]], marker="s", color=f"C{i}", ls="none")
+    if len(levels) < len(values):
+        ax.axvline(x[-1] - 0.5, color="0.5", lw=0.8, ls="--")
     ax.set_xticks(x, labels)
     ax.set_xlabel(xlabel)
     ax.set_ylabel(ylabel)
