@@ -275,11 +275,11 @@ def _build(hand, pieces, mass, com, inertia, pose, q, mu, gravity, timestep, sti
         geom.solref, geom.solimp = list(_SOLREF), list(_SOLIMP)
     grasping_joints = {j for name in fingers for j in hand.fingers[name].joints}
     for joint in spec.joints:
-        joint.damping = [_JOINT_DAMPING, 0.0, 0.0]
+        _set_coefficient(joint, "damping", _JOINT_DAMPING)
         joint.armature = _JOINT_ARMATURE
         if joint.name in grasping_joints:
             # Servo stiffness about the planned posture: no force at q, so the statics are the plan's.
-            joint.stiffness = [float(stiffness[hand.joint_names.index(joint.name)]), 0.0, 0.0]
+            _set_coefficient(joint, "stiffness", float(stiffness[hand.joint_names.index(joint.name)]))
             joint.springref = float(q[hand.joint_names.index(joint.name)])
 
     # Tip sites from Pinocchio's frames, on the body that carries the tip frame's parent joint.
@@ -309,8 +309,8 @@ def _build(hand, pieces, mass, com, inertia, pose, q, mu, gravity, timestep, sti
 
     for jname in hand.joint_names:
         lim = float(hand.torque_limits[hand.joint_names.index(jname)])
+        # A new actuator is a motor: joint torque = ctrl.
         act = spec.add_actuator(name=f"motor_{jname}", target=jname, trntype=mujoco.mjtTrn.mjTRN_JOINT)
-        act.set_to_motor()
         if math.isfinite(lim):
             act.ctrllimited = mujoco.mjtLimited.mjLIMITED_TRUE
             act.ctrlrange = [-lim, lim]
@@ -371,6 +371,17 @@ def _build(hand, pieces, mass, com, inertia, pose, q, mu, gravity, timestep, sti
             if _descends(model, b, root):
                 sim.finger_of_body[b] = i
     return sim
+
+
+def _set_coefficient(joint, name: str, value: float) -> None:
+    """Set a joint's linear ``damping``/``stiffness``: a scalar before MuJoCo 4, a vector since."""
+    current = np.asarray(getattr(joint, name), dtype=float)
+    if current.ndim == 0:
+        setattr(joint, name, value)
+    else:
+        coefficients = np.zeros_like(current)
+        coefficients[0] = value
+        setattr(joint, name, coefficients)
 
 
 def _subtree_geoms(body):
