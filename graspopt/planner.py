@@ -468,11 +468,8 @@ def plan(
     """
     import time
 
-    from . import metrics as quality
-    from .incircle import incircle_grasp, incircle_grasp_batch
+    from .incircle import incircle_grasp_batch
     from .objects import load_object
-    from .problem import GraspProblem
-    from .solvers import solve
 
     if method not in PLAN_METHODS:
         raise GraspError(f"unknown planning method {method!r}; valid: {PLAN_METHODS}")
@@ -494,9 +491,6 @@ def plan(
             f"use_vision needs sensing fingers 'eye' and 'laser'; hand {hand.name!r} has "
             f"{sorted(hand.sensors)}: pass use_vision=False"
         )
-    if use_vision:
-        from .vision import aim_sensors, measure_with_hand
-
     rng = np.random.default_rng(seed)
     timings: dict[str, float] = {}
     t0 = time.perf_counter()
@@ -548,13 +542,13 @@ def plan(
         return PlanResult([], "no candidate triple admits an incircle grasp with the mesh normals",
                           rejections, stats)
 
-    weight = mass * gravity
-    grasps: list[Grasp] = []
-    evaluated = 0
-    checkers: dict[int, _CollisionChecker] = {}
     options = dict(method_options or {})
     if method == "socp":
         options.setdefault("objective", _SOCP_OBJECTIVE)
+    evaluator = _Evaluator(hand, mesh, poses, placed_meshes, ws, mass, gravity, mu, method, options,
+                           noise_px, rng)
+    grasps: list[Grasp] = []
+    evaluated = 0
     t0 = time.perf_counter()
     candidates = order[:max_evaluations]
     iterator = candidates
@@ -566,85 +560,11 @@ def plan(
         if len(grasps) >= max_grasps:
             break
         evaluated += 1
-        pose = poses[pose_of[b]]
-        points, true_normals = P[b], A[b]
-        q, ok, _ = hand.solve_ik(points, true_normals)
-        if not ok:
-            rejections["fingertip IK failed"] += 1
-            continue
-        measurements = None
-        used_points, used_normals = points, true_normals
-        if use_vision:
-            measurements, why = _measure(hand, q, placed_meshes[pose_of[b]], points, noise_px, rng,
-                                         aim_sensors, measure_with_hand)
-            if measurements is None:
-                rejections[f"vision: {why}"] += 1
-                continue
-            used_points = np.array([m.point for m in measurements])
-            used_normals = np.array([m.normal for m in measurements])
-            q_meas, ok, _ = hand.solve_ik(used_points, used_normals, q0=q)
-            if not ok:
-                rejections["fingertip IK failed at the measured contacts"] += 1
-                continue
-            q = _merge_sensing(hand, q_meas, q)
-        checker = checkers.get(pose_of[b])
-        if checker is None:
-            checker = checkers[pose_of[b]] = _CollisionChecker(hand, mesh, pose, ws.fingers)
-        q_clear = _clear_sensors(hand, q, checker)
-        if q_clear is None:
-            rejections["collision: no sensing-finger pose clears the object"] += 1
-            continue
-        q = q_clear
-        hits = checker.colliding_links(q)
-        if hits:
-            rejections[f"collision: {hits[0]}"] += 1
-            continue
-        tips = hand.fingertip_positions(q)[:3]
-        radii = [hand.fingers[f].tip_radius for f in ws.fingers]
-        if _tip_penetration(mesh, pose, tips, radii).max() > _TIP_PENETRATION_TOL:
-            rejections["fingertip sinks into the object"] += 1
-            continue
-        contacts = Contacts(used_points, used_normals, mu)
-        com = pose[:3, :3] @ np.asarray(mesh.center_mass, dtype=float) + pose[:3, 3]
-        wrench = np.concatenate([weight, np.cross(com, weight)])
-        problem = GraspProblem(contacts, wrench, hand=hand, q=q)
-        solution = solve(problem, method, **options)
-        if not solution.feasible:
-            rejections[f"{method}: {solution.reason or solution.status}"] += 1
-            continue
-        reference = incircle_grasp(contacts)
-        interval = (
-            solution.interval
-            if getattr(solution, "interval", None) is not None
-            else hand.intensity_interval(q, contacts.points, reference.forces(wrench, 0.0),
-                                         reference.internal, contacts.normals, contacts.mu)
-        )
-        grasp_metrics = {
-            "friction_margin": float(contacts.friction_margin(solution.forces).min()),
-            "angular_margin": float(contacts.angular_margin(solution.forces).min()),
-            "torque_margin": quality.torque_margin(solution.torques, hand.torque_limits),
-            "intensity_interval": interval.as_dict(),
-            "weight_multiple": quality.weight_multiple(
-                contacts, mass, com, gravity=float(np.linalg.norm(gravity)), hand=hand, q=q
-            ),
-            "ferrari_canny": quality.ferrari_canny(contacts, origin=com),
-            "normal_error_deg": _angles_deg(used_normals, true_normals),
-        }
-        grasps.append(
-            Grasp(
-                object_pose=pose,
-                q=q,
-                contacts=contacts,
-                true_normals=true_normals,
-                forces=solution.forces,
-                torques=solution.torques,
-                intensity=solution.intensity,
-                metrics=grasp_metrics,
-                method=method,
-                solution=solution,
-                measurements=measurements,
-            )
-        )
+        grasp, why = evaluator.evaluate(int(pose_of[b]), P[b], A[b])
+        if grasp is None:
+            rejections[why] += 1
+        else:
+            grasps.append(grasp)
     timings["evaluation"] = time.perf_counter() - t0
     stats["evaluated"] = evaluated
     grasps.sort(key=lambda g: g.score, reverse=True)
@@ -657,6 +577,151 @@ def plan(
             else "no candidate was evaluated"
         )
     return PlanResult(grasps, reason, rejections, stats)
+
+
+class _Evaluator:
+    """The expensive checks of one candidate triple, cheapest first.
+
+    Model-based checks with the mesh's normals come before the sensor is aimed, since aiming and
+    measuring cost far more than IK, a collision query or a force solve: a candidate that fails
+    with the mesh normals is dropped unmeasured. Each contact point is measured once per
+    placement and the measurement reused by every triple that shares it.
+    """
+
+    def __init__(self, hand, mesh, poses, placed_meshes, ws, mass, gravity, mu, method, options,
+                 noise_px, rng):
+        from . import metrics
+        from .incircle import incircle_grasp
+        from .problem import GraspProblem
+        from .solvers import solve
+
+        self._metrics, self._incircle_grasp = metrics, incircle_grasp
+        self._problem, self._solve = GraspProblem, solve
+        self.hand, self.mesh, self.poses, self.placed_meshes, self.ws = hand, mesh, poses, placed_meshes, ws
+        self.mass, self.gravity, self.mu = mass, gravity, mu
+        self.method, self.options = method, options
+        self.noise_px, self.rng = noise_px, rng
+        self.radii = [hand.fingers[f].tip_radius for f in ws.fingers]
+        self._checkers: dict[int, _CollisionChecker] = {}
+        self._measured: dict[tuple, object] = {}
+
+    def _checker(self, k: int) -> _CollisionChecker:
+        if k not in self._checkers:
+            self._checkers[k] = _CollisionChecker(self.hand, self.mesh, self.poses[k], self.ws.fingers)
+        return self._checkers[k]
+
+    def _wrench(self, k: int):
+        pose = self.poses[k]
+        com = pose[:3, :3] @ np.asarray(self.mesh.center_mass, dtype=float) + pose[:3, 3]
+        weight = self.mass * self.gravity
+        return com, np.concatenate([weight, np.cross(com, weight)])
+
+    def _place(self, k: int, points, normals, q0=None):
+        """IK, sensing fingers parked clear, collision and fingertip checks: (q, None) or (None, why)."""
+        hand = self.hand
+        q, ok, _ = hand.solve_ik(points, normals, q0=q0)
+        if not ok:
+            return None, "fingertip IK failed"
+        checker = self._checker(k)
+        q = _clear_sensors(hand, q, checker)
+        if q is None:
+            return None, "collision: no sensing-finger pose clears the object"
+        hits = checker.colliding_links(q)
+        if hits:
+            return None, f"collision: {hits[0]}"
+        tips = hand.fingertip_positions(q)[: len(self.radii)]
+        if _tip_penetration(self.mesh, self.poses[k], tips, self.radii).max() > _TIP_PENETRATION_TOL:
+            return None, "fingertip sinks into the object"
+        return q, None
+
+    def _forces(self, q, contacts, wrench):
+        problem = self._problem(contacts, wrench, hand=self.hand, q=q)
+        solution = self._solve(problem, self.method, **self.options)
+        if not solution.feasible:
+            return None, f"{self.method}: {solution.reason or solution.status}"
+        return solution, None
+
+    def _measure(self, k: int, q, points):
+        """The sensor's measurement of each contact: (measurements, q with the sensors, None) or why."""
+        from .vision import aim_sensors, measure_with_hand
+
+        placed = self.placed_meshes[k]
+        q_sense = np.array(q, dtype=float)
+        measurements = []
+        for i, target in enumerate(points):
+            key = (k, *np.round(target, 12))
+            cached = self._measured.get(key)
+            if cached is None:
+                q_sense, ok, why = aim_sensors(self.hand, target, mesh=placed, q0=q_sense)
+                if ok:
+                    m = measure_with_hand(self.hand, q_sense, placed, noise_px=self.noise_px, rng=self.rng)
+                    why = m.reason
+                cached = self._measured[key] = (
+                    (m, q_sense.copy()) if ok and m.valid else f"vision at contact {i}: {why}"
+                )
+            if isinstance(cached, str):
+                return None, None, cached
+            measurements.append(cached[0])
+            q_sense = cached[1]
+        return tuple(measurements), q_sense, None
+
+    def evaluate(self, k: int, points, true_normals):
+        """A verified :class:`Grasp` for the candidate, or (None, why it was rejected)."""
+        hand, mu = self.hand, self.mu
+        com, wrench = self._wrench(k)
+        q, why = self._place(k, points, true_normals)
+        if why:
+            return None, why
+        measurements = None
+        used_points, used_normals = points, true_normals
+        if self.placed_meshes is not None:
+            # The plan with the mesh's normals must work before the sensor is aimed.
+            _, why = self._forces(q, Contacts(points, true_normals, mu), wrench)
+            if why:
+                return None, why
+            measurements, q_sense, why = self._measure(k, q, points)
+            if why:
+                return None, why
+            used_points = np.array([m.point for m in measurements])
+            used_normals = np.array([m.normal for m in measurements])
+            q, why = self._place(k, used_points, used_normals, q0=_merge_sensing(hand, q, q_sense))
+            if why:
+                return None, f"{why} at the measured contacts"
+        contacts = Contacts(used_points, used_normals, mu)
+        solution, why = self._forces(q, contacts, wrench)
+        if why:
+            return None, why
+        metrics = self._metrics
+        reference = self._incircle_grasp(contacts)
+        interval = solution.interval
+        if interval is None:
+            interval = hand.intensity_interval(q, contacts.points, reference.forces(wrench, 0.0),
+                                               reference.internal, contacts.normals, contacts.mu)
+        grasp_metrics = {
+            "friction_margin": float(contacts.friction_margin(solution.forces).min()),
+            "angular_margin": float(contacts.angular_margin(solution.forces).min()),
+            "torque_margin": metrics.torque_margin(solution.torques, hand.torque_limits),
+            "intensity_interval": interval.as_dict(),
+            "weight_multiple": metrics.weight_multiple(
+                contacts, self.mass, com, gravity=float(np.linalg.norm(self.gravity)), hand=hand, q=q
+            ),
+            "ferrari_canny": metrics.ferrari_canny(contacts, origin=com),
+            "normal_error_deg": _angles_deg(used_normals, true_normals),
+        }
+        grasp = Grasp(
+            object_pose=self.poses[k],
+            q=q,
+            contacts=contacts,
+            true_normals=true_normals,
+            forces=solution.forces,
+            torques=solution.torques,
+            intensity=solution.intensity,
+            metrics=grasp_metrics,
+            method=self.method,
+            solution=solution,
+            measurements=measurements,
+        )
+        return grasp, None
 
 
 def _angles_deg(a, b) -> list[float]:
@@ -688,22 +753,3 @@ def _merge_sensing(hand, q_grasp, q_sensing):
         idx = hand.finger_dofs(name)
         q[idx] = q_sensing[idx]
     return q
-
-
-def _measure(hand, q, placed_mesh, points, noise_px, rng, aim_sensors, measure_with_hand):
-    """Aim the sensing fingers at each contact and measure it; (measurements, None) or (None, why)."""
-    measurements = []
-    q_sense = np.array(q, dtype=float)
-    for i, target in enumerate(points):
-        q_sense, ok, why = aim_sensors(hand, target, mesh=placed_mesh, q0=q_sense)
-        if not ok:
-            return None, f"cannot aim at contact {i}: {why}"
-        m = measure_with_hand(hand, q_sense, placed_mesh, noise_px=noise_px, rng=rng)
-        if not m.valid:
-            return None, f"contact {i}: {m.reason}"
-        measurements.append(m)
-    # Sensing fingers end where the last measurement was taken.
-    for name in hand.sensors:
-        idx = hand.finger_dofs(name)
-        q[idx] = q_sense[idx]
-    return tuple(measurements), None
