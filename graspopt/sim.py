@@ -29,8 +29,9 @@ Modelling choices
   :math:`J_i^T k_i J_i` with :math:`k_i = 100\,\mathrm{m^{-1}} \cdot |f_i|`, a fingertip
   stiffness under which a 1 cm deflection changes the force by its own size. It grows with the
   grip: strong grasps are stable, weak ones are not propped up. Near the friction minimum the
-  spring is too weak to hold the object by itself: the sphere's simulated slip threshold is
-  within 2 % of the predicted ``g_min``.
+  spring is too weak to hold the object by itself: with fingertip contacts the simulated slip
+  threshold is 0.9-1.05 times the predicted ``g_min`` on the sphere, box, cylinder and ten random
+  objects (``benchmarks/results/sim_hold.md``).
 * **Sensing fingers** (not in contact) are locked at their ``q`` by joint equality constraints.
 * **Contacts.** ``condim=3`` (point contact with Coulomb friction), ``cone="elliptic"`` so that
   MuJoCo's cone is the Coulomb cone ``||f_t|| <= mu f_n`` the planner used (the default pyramid is
@@ -148,7 +149,8 @@ class HoldResult:
         How the object's collision geometry was made, e.g. ``"convex (mesh is convex)"``,
         ``"coacd: 7 pieces"``, ``"convex hull (coacd unavailable)"``.
     trajectory : (T, 8) float or None
-        With ``record=True``: rows ``(t, x, y, z, qw, qx, qy, qz)`` of the object's pose.
+        With ``record=True``: rows ``(t, x, y, z, qw, qx, qy, qz)`` of the object's body pose during
+        the hold, every 2 ms.
     reason : str
         A one-line account: held, slipped or dropped, and by how much.
     """
@@ -171,6 +173,16 @@ class HoldResult:
     decomposition: str
     reason: str
     trajectory: np.ndarray | None = field(default=None, repr=False)
+
+    def as_dict(self) -> dict:
+        """JSON-friendly form (without the trajectory)."""
+        out = {}
+        for name in self.__dataclass_fields__:
+            value = getattr(self, name)
+            if name == "trajectory":
+                continue
+            out[name] = value.tolist() if isinstance(value, np.ndarray) else value
+        return out
 
 
 # ---------------------------------------------------------------------------------------------

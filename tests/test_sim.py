@@ -9,6 +9,7 @@ random search.
 from __future__ import annotations
 
 import dataclasses
+import json
 import math
 
 import numpy as np
@@ -203,6 +204,8 @@ def test_intensity_redrive_reproduces_the_planned_torques(hand, sphere, grasps):
                                     settle=0.0)
     assert np.allclose(result.torques, grasp.torques, atol=1e-9)
     assert result.intensity == grasp.intensity
+    as_json = json.loads(json.dumps(result.as_dict()))
+    assert as_json["torques"] == pytest.approx(result.torques.tolist()) and "trajectory" not in as_json
 
 
 def test_gravity_direction_turns_the_load(hand, sphere, grasps):
