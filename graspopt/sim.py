@@ -35,7 +35,8 @@ Modelling choices
 * **Sensing fingers** (not in contact) are locked at their ``q`` by joint equality constraints.
 * **Contacts.** ``condim=3`` (point contact with Coulomb friction), ``cone="elliptic"`` so that
   MuJoCo's cone is the Coulomb cone ``||f_t|| <= mu f_n`` the planner used (the default pyramid is
-  an inner approximation), ``impratio`` 10 to make friction stiff relative to the normal direction,
+  an inner approximation: with it the test box grasp's slip threshold rises from 0.74 to about
+  2 times ``g_min``), ``impratio`` 10 to make friction stiff relative to the normal direction,
   and stiff, nearly hard contacts (``solref`` time constant 4 ms at a 0.5 ms step, ``solimp``
   0.99-0.999 over 0.5 mm) so that penetration stays well under 1 mm (reported as
   ``max_penetration_mm``). Fingertip-object friction is the contacts' ``mu``; the hand's other links
