@@ -48,6 +48,9 @@ _TIP_CLEARANCE = 0.004
 # Cosine of the largest angle between a contact normal and the finger's inward direction that the
 # candidate sampler prefers (75 degrees).
 _FACING_COSINE = 0.26
+# Cosine of the largest angle between the fingertip's direction and the contact normal (75 degrees):
+# beyond 90 the distal link, as wide as the hemispherical tip, would meet a flat surface first.
+_FRONT_COSINE = 0.26
 # Fingertip penetration allowed by the collision check, metres.
 _TIP_PENETRATION_TOL = 5e-4
 
@@ -178,6 +181,8 @@ def _jsonable(value):
 class _Workspace:
     fingers: tuple[str, ...]
     clouds: tuple[np.ndarray, ...]  # (m, 3) fingertip centres per finger
+    approach: tuple[np.ndarray, ...]  # (m, 3) unit directions the fingertip points in, per sample
+    configs: np.ndarray  # (m, nq) the sampled configurations
     trees: tuple  # scipy cKDTree per finger
     spacing: float  # typical distance between neighbouring cloud points
     centre: np.ndarray  # (3,) centre of the common workspace
@@ -202,8 +207,23 @@ def _workspace(hand, samples: int = 4000) -> _Workspace:
     for name in fingers:
         idx = hand.finger_dofs(name)
         qs[:, idx] = rng.uniform(lo[idx], hi[idx], size=(samples, idx.size))
-    tips = np.array([hand.fingertip_positions(q)[: len(fingers)] for q in qs])  # (m, 3, 3)
+    import pinocchio as pin
+
+    model = hand.model
+    data = model.createData()
+    tip_ids = [model.getFrameId(hand.fingers[f].tip_frame) for f in fingers]
+    tips = np.empty((samples, len(fingers), 3))
+    axes = np.empty_like(tips)
+    for s, q in enumerate(qs):
+        pin.forwardKinematics(model, data, q)
+        for i, fid in enumerate(tip_ids):
+            tip = pin.updateFramePlacement(model, data, fid).translation
+            # The fingertip's approach direction: from the joint carrying the tip to the tip.
+            axes[s, i] = tip - data.oMi[model.frames[fid].parentJoint].translation
+            tips[s, i] = tip
+    axes /= np.linalg.norm(axes, axis=2, keepdims=True)
     clouds = tuple(np.ascontiguousarray(tips[:, i]) for i in range(len(fingers)))
+    approach = tuple(np.ascontiguousarray(axes[:, i]) for i in range(len(fingers)))
     trees = tuple(cKDTree(c) for c in clouds)
     spacing = float(np.median([t.query(c, k=2)[0][:, 1].mean() for t, c in zip(trees, clouds, strict=True)]))
     centre = np.mean([c.mean(axis=0) for c in clouds], axis=0)
@@ -211,7 +231,7 @@ def _workspace(hand, samples: int = 4000) -> _Workspace:
     span = float(np.linalg.norm(allpts.max(axis=0) - allpts.min(axis=0)))
     inward = centre - np.array([c.mean(axis=0) for c in clouds])
     inward /= np.linalg.norm(inward, axis=1, keepdims=True)
-    ws = _Workspace(fingers, clouds, trees, spacing, centre, inward, span)
+    ws = _Workspace(fingers, clouds, approach, qs, trees, spacing, centre, inward, span)
     _WORKSPACES[hand] = ws
     return ws
 
@@ -263,7 +283,10 @@ def _transform(T, points=None, vectors=None):
 
 
 def _candidate_triples(mesh, pose, ws, hand, n_triples, n_surface, rng, placed=None):
-    """Random reachable contact triples on the placed mesh: points, normals (into the object).
+    """Random reachable contact triples on the placed mesh.
+
+    Returns points ``(B, 3, 3)``, normals into the object ``(B, 3, 3)``, the index of the workspace
+    sample nearest each fingertip target ``(B, 3)`` and None, or three Nones and why there is none.
 
     Given ``placed`` (the mesh at ``pose``, for vision) only points the laser can plausibly light
     are kept (:func:`graspopt.vision.laser_reachable`), so the sensor is not aimed at hidden
@@ -279,28 +302,35 @@ def _candidate_triples(mesh, pose, ws, hand, n_triples, n_surface, rng, placed=N
 
         lit = laser_reachable(hand, placed, pts, normals)
         if not lit.any():
-            return None, None, "no surface point the laser can light in this placement"
+            return None, None, None, "no surface point the laser can light in this placement"
         pts, normals = pts[lit], normals[lit]
     reach_tol = max(1.5 * ws.spacing, 0.003)
-    reachable = []
+    reachable, nearest_sample = [], []
     for i, name in enumerate(ws.fingers):
         rho = hand.fingers[name].tip_radius
-        dist, _ = ws.trees[i].query(pts - rho * normals, distance_upper_bound=reach_tol)
+        dist, nearest = ws.trees[i].query(pts - rho * normals, distance_upper_bound=reach_tol)
         ok = np.isfinite(dist)
-        # A finger pushes from its own side of the hand: prefer normals that point away from it.
-        facing = ok & (normals @ ws.inward[i] >= _FACING_COSINE)
+        # The contact must lie on the front of the fingertip, where the posture reaching it points
+        # the tip, or the distal link touches the object first; and a finger pushes from its own
+        # side of the hand.
+        axis = ws.approach[i][np.minimum(nearest, len(ws.clouds[i]) - 1)]
+        front = np.einsum("ij,ij->i", axis, normals) >= _FRONT_COSINE
+        facing = ok & front & (normals @ ws.inward[i] >= _FACING_COSINE)
         reachable.append(np.flatnonzero(facing if facing.any() else ok))
+        nearest_sample.append(nearest)
     if any(r.size == 0 for r in reachable):
         missing = [ws.fingers[i] for i, r in enumerate(reachable) if r.size == 0]
-        return None, None, f"no surface point within reach of finger(s) {missing}"
+        return None, None, None, f"no surface point within reach of finger(s) {missing}"
     idx = np.stack([rng.choice(r, size=n_triples) for r in reachable], axis=1)  # (B, 3)
     P, A = pts[idx], normals[idx]
+    # The workspace sample nearest each target: the posture IK starts from.
+    S = np.stack([nearest_sample[i][idx[:, i]] for i in range(len(ws.fingers))], axis=1)
     min_gap = 2 * max(hand.fingers[f].tip_radius for f in ws.fingers) + _TIP_CLEARANCE
     gaps = np.linalg.norm(P[:, [0, 1, 2]] - P[:, [1, 2, 0]], axis=2).min(axis=1)
     keep = gaps >= min_gap
     if not keep.any():
-        return None, None, "every reachable triple puts two fingertips on top of each other"
-    return P[keep], A[keep], None
+        return None, None, None, "every reachable triple puts two fingertips on top of each other"
+    return P[keep], A[keep], S[keep], None
 
 
 # ---------------------------------------------------------------------------------------------
@@ -327,10 +357,8 @@ class _CollisionChecker:
         bvh.endModel()
         self.object_geometry = bvh
         self.object_placement = coal.Transform3s(pose[:3, :3].copy(), pose[:3, 3].copy())
-        tip_joints = {hand.model.frames[hand.model.getFrameId(hand.fingers[f].tip_frame)].parentJoint
-                      for f in contact_fingers}
         geometries = [] if self.geom_model is None else list(self.geom_model.geometryObjects)
-        self.skipped = {i for i, g in enumerate(geometries) if g.parentJoint in tip_joints}
+        self.skipped = _fingertip_geometries(hand, geometries, contact_fingers)
         # Geometries carried by each sensing finger, which may move out of the way.
         self.sensor_geometries = {}
         for name, spec in hand.sensors.items():
@@ -365,6 +393,25 @@ class _CollisionChecker:
             ):
                 hits.append(g.name)
         return hits
+
+
+def _fingertip_geometries(hand, geometries, fingers) -> set[int]:
+    """Indices of the geometries that make each finger's contact, exempt from the collision check.
+
+    That is the geometry attached to the fingertip frame itself (the tip sphere of the paper's
+    hand and Allegro). A hand whose fingertip is part of one mesh with its distal link (TriFinger)
+    exempts that whole link; its penetration is then bounded only by the fingertip-sphere test.
+    """
+    model = hand.model
+    skipped = set()
+    for name in fingers:
+        fid = model.getFrameId(hand.fingers[name].tip_frame)
+        own = {i for i, g in enumerate(geometries) if g.parentFrame == fid}
+        if not own:
+            joint = model.frames[fid].parentJoint
+            own = {i for i, g in enumerate(geometries) if g.parentJoint == joint}
+        skipped |= own
+    return skipped
 
 
 def _supported_by(model, joint_id: int, joints: set) -> bool:
@@ -421,7 +468,7 @@ def plan(
     gravity=(0.0, 0.0, -9.81),
     max_grasps: int = 5,
     max_evaluations: int = 60,
-    n_placements: int = 4,
+    n_placements: int = 8,
     noise_px: float = 0.2,
     method_options: dict | None = None,
     progress: bool = False,
@@ -511,18 +558,19 @@ def plan(
     placed_meshes = [mesh.copy().apply_transform(pose) for pose in poses] if use_vision else None
     for k, pose in enumerate(poses):
         placed = placed_meshes[k] if use_vision else None
-        P, A, why = _candidate_triples(mesh, pose, ws, hand, per_pose, max(600, per_pose // 2), rng,
+        P, A, S, why = _candidate_triples(mesh, pose, ws, hand, per_pose, max(1500, per_pose // 2), rng,
                                        placed)
         if P is None:
             last_reason = why
             rejections[f"placement: {why}"] += 1
             continue
-        batches.append((k, P, A))
+        batches.append((k, P, A, S))
     if not batches:
         return PlanResult([], last_reason, rejections, {"timings": timings})
-    pose_of = np.concatenate([np.full(len(P), k) for k, P, _ in batches])
+    pose_of = np.concatenate([np.full(len(b[1]), b[0]) for b in batches])
     P = np.concatenate([b[1] for b in batches])
     A = np.concatenate([b[2] for b in batches])
+    S = np.concatenate([b[3] for b in batches])
     batch = incircle_grasp_batch(P, A, mu)
     # Rank by the worst angular margin of the incircle forces; infeasible triples (kept for the
     # SOCP, whose forces are not tied to the incircle) sort after every feasible one.
@@ -560,7 +608,7 @@ def plan(
         if len(grasps) >= max_grasps:
             break
         evaluated += 1
-        grasp, why = evaluator.evaluate(int(pose_of[b]), P[b], A[b])
+        grasp, why = evaluator.evaluate(int(pose_of[b]), P[b], A[b], S[b])
         if grasp is None:
             rejections[why] += 1
         else:
@@ -665,11 +713,19 @@ class _Evaluator:
             q_sense = cached[1]
         return tuple(measurements), q_sense, None
 
-    def evaluate(self, k: int, points, true_normals):
-        """A verified :class:`Grasp` for the candidate, or (None, why it was rejected)."""
+    def evaluate(self, k: int, points, true_normals, samples):
+        """A verified :class:`Grasp` for the candidate, or (None, why it was rejected).
+
+        ``samples`` (3,) index the workspace postures nearest each fingertip target: IK starts
+        there, on the branch (elbow, twist) that reaches the target with the tip facing it.
+        """
         hand, mu = self.hand, self.mu
         com, wrench = self._wrench(k)
-        q, why = self._place(k, points, true_normals)
+        q0 = hand.neutral()
+        for name, sample in zip(self.ws.fingers, samples, strict=True):
+            idx = hand.finger_dofs(name)
+            q0[idx] = self.ws.configs[sample, idx]
+        q, why = self._place(k, points, true_normals, q0=q0)
         if why:
             return None, why
         measurements = None

@@ -74,9 +74,16 @@ def verify_grasp(hand, mesh, grasp, mass=MASS):
         geom.addGeometryObject(pin.GeometryObject(g))
     obj = pin.GeometryObject("object", 0, pin.SE3(T[:3, :3], T[:3, 3]), _object_geometry(mesh))
     obj_id = geom.addGeometryObject(obj)
-    tip_joints = {model.frames[model.getFrameId(hand.fingers[f].tip_frame)].parentJoint for f in fingers}
-    for k, g in enumerate(hand.collision_model.geometryObjects):
-        if g.parentJoint not in tip_joints:
+    # The fingertip geometry is the one on the tip frame; where the tip is part of the distal link's
+    # mesh (TriFinger) that whole link is exempt, and the sphere test below bounds it.
+    exempt = set()
+    for f in fingers:
+        fid = model.getFrameId(hand.fingers[f].tip_frame)
+        own = {k for k, g in enumerate(hand.collision_model.geometryObjects) if g.parentFrame == fid}
+        exempt |= own or {k for k, g in enumerate(hand.collision_model.geometryObjects)
+                          if g.parentJoint == model.frames[fid].parentJoint}
+    for k in range(len(hand.collision_model.geometryObjects)):
+        if k not in exempt:
             geom.addCollisionPair(pin.CollisionPair(k, obj_id))
     gdata = geom.createData()
     pin.computeCollisions(model, data, geom, gdata, q, False)
