@@ -12,7 +12,7 @@ import numpy as np
 
 from .errors import GraspError
 
-DEMO_OBJECT = "cylinder"
+DEMO_OBJECT = "box"
 DEMO_MASS = 0.1
 
 
@@ -142,7 +142,33 @@ def _demo(args) -> int:
     png = save_grasp_png(out / "demo_grasp.png", mesh=placed, contacts=best.contacts, forces=best.forces,
                          hand=hand, q=best.q)
     print(f"\nPicture of the best grasp: {png}")
+    print("\n" + _hold_report(hand, mesh, best))
     return 0
+
+
+def _hold_report(hand, mesh, grasp) -> str:
+    """Hold the best grasp in MuJoCo at the planned torques, and again below the friction minimum."""
+    from .sim import simulate_hold
+
+    held = simulate_hold(hand, mesh, grasp, mass=DEMO_MASS)
+    lines = [
+        "MuJoCo check (planned joint torques, elliptic Coulomb cones, 2 s under gravity):",
+        f"  at the planned g = {grasp.intensity:.4g} N: {'HELD' if held.held else 'NOT HELD'}, "
+        f"object moved {held.slip_mm:.3f} mm and turned {held.rotation_deg:.3f} deg",
+    ]
+    sim_forces = np.asarray(held.contact_forces)
+    if sim_forces.shape == grasp.forces.shape:
+        error = np.linalg.norm(sim_forces - grasp.forces, axis=1) / np.linalg.norm(grasp.forces, axis=1)
+        errors = ", ".join(f"{e:.1%}" for e in error)
+        lines.append(f"  simulator contact forces against the planned ones: {errors}")
+    g_min = grasp.metrics["intensity_interval"]["lo"]
+    if g_min is not None and g_min > 0:
+        weak = simulate_hold(hand, mesh, grasp, mass=DEMO_MASS, intensity=0.3 * g_min)
+        lines.append(
+            f"  at 0.3 g_min = {0.3 * g_min:.3g} N (below the friction minimum): "
+            f"{'HELD' if weak.held else 'NOT HELD'}, object moved {weak.slip_mm:.1f} mm"
+        )
+    return "\n".join(lines)
 
 
 def _plan(args) -> int:

@@ -51,6 +51,9 @@ _FACING_COSINE = 0.26
 # Cosine of the largest angle between the fingertip's direction and the contact normal (75 degrees):
 # beyond 90 the distal link, as wide as the hemispherical tip, would meet a flat surface first.
 _FRONT_COSINE = 0.26
+# A placement leaving a finger fewer reachable surface points than this is skipped: its few
+# triples repeat the same contacts and rarely survive IK.
+_MIN_POINTS_PER_FINGER = 8
 # Fingertip penetration allowed by the collision check, metres.
 _TIP_PENETRATION_TOL = 5e-4
 
@@ -316,11 +319,15 @@ def _candidate_triples(mesh, pose, ws, hand, n_triples, n_surface, rng, placed=N
         axis = ws.approach[i][np.minimum(nearest, len(ws.clouds[i]) - 1)]
         front = np.einsum("ij,ij->i", axis, normals) >= _FRONT_COSINE
         facing = ok & front & (normals @ ws.inward[i] >= _FACING_COSINE)
-        reachable.append(np.flatnonzero(facing if facing.any() else ok))
+        # The preferences relax, in that order, where they would leave too few points.
+        for choice in (facing, ok & front, ok):
+            if choice.sum() >= _MIN_POINTS_PER_FINGER:
+                break
+        reachable.append(np.flatnonzero(choice))
         nearest_sample.append(nearest)
-    if any(r.size == 0 for r in reachable):
-        missing = [ws.fingers[i] for i, r in enumerate(reachable) if r.size == 0]
-        return None, None, None, f"no surface point within reach of finger(s) {missing}"
+    if any(r.size < _MIN_POINTS_PER_FINGER for r in reachable):
+        few = [ws.fingers[i] for i, r in enumerate(reachable) if r.size < _MIN_POINTS_PER_FINGER]
+        return None, None, None, f"fewer than {_MIN_POINTS_PER_FINGER} surface points within reach of {few}"
     idx = np.stack([rng.choice(r, size=n_triples) for r in reachable], axis=1)  # (B, 3)
     P, A = pts[idx], normals[idx]
     # The workspace sample nearest each target: the posture IK starts from.
@@ -576,7 +583,9 @@ def plan(
     # SOCP, whose forces are not tied to the incircle) sort after every feasible one.
     margin = angular_margin(batch.internal, A, mu).min(axis=1)
     margin[~batch.feasible] -= 2 * math.pi
-    order = np.argsort(-margin, kind="stable")
+    # Best first within each placement, the placements taken in turn, so that one placement
+    # whose best candidates fail does not use up the evaluation budget.
+    order = np.lexsort((-margin, _rank_within(pose_of, margin)))
     if method == "incircle":
         order = order[batch.feasible[order]]
     timings["candidates"] = time.perf_counter() - t0
@@ -778,6 +787,18 @@ class _Evaluator:
             measurements=measurements,
         )
         return grasp, None
+
+
+def _rank_within(groups: np.ndarray, score: np.ndarray) -> np.ndarray:
+    """Rank (0 = best, by descending score) of each entry within its group."""
+    order = np.lexsort((-score, groups))
+    ranks = np.empty(len(order), dtype=int)
+    start = 0
+    sorted_groups = groups[order]
+    for end in [*np.flatnonzero(np.diff(sorted_groups)).tolist(), len(order) - 1]:
+        ranks[order[start : end + 1]] = np.arange(end + 1 - start)
+        start = end + 1
+    return ranks
 
 
 def _angles_deg(a, b) -> list[float]:

@@ -255,3 +255,16 @@ def test_random_objects(hand, method):
         for grasp in result:
             verify_grasp(hand, mesh, grasp)
     assert found >= 15
+
+
+def test_demo_runs_end_to_end(tmp_path):
+    run = subprocess.run([sys.executable, "-m", "graspopt.cli", "demo", "--out", str(tmp_path)],
+                         capture_output=True, text=True, timeout=600)
+    assert run.returncode == 0, run.stderr
+    out = run.stdout
+    for needle in ("Grasp centre G", "g_min", "g_max", "chosen g", "Joint torques against limits",
+                   "The SOCP on the same contacts", "MuJoCo check"):
+        assert needle in out, needle
+    # The planned grasp holds in MuJoCo, and the one driven below the friction minimum does not.
+    assert "HELD, object moved" in out and "NOT HELD" in out.split("0.3 g_min")[1]
+    assert (tmp_path / "demo_grasp.png").stat().st_size > 10_000
