@@ -266,5 +266,7 @@ def test_demo_runs_end_to_end(tmp_path):
                    "The SOCP on the same contacts", "MuJoCo check"):
         assert needle in out, needle
     # The planned grasp holds in MuJoCo, and the one driven below the friction minimum does not.
-    assert "HELD, object moved" in out and "NOT HELD" in out.split("0.3 g_min")[1]
+    planned = next(line for line in out.splitlines() if "at the planned g" in line)
+    weak = next(line for line in out.splitlines() if "at 0.3 g_min" in line)
+    assert ": HELD, object moved" in planned and ": NOT HELD" in weak
     assert (tmp_path / "demo_grasp.png").stat().st_size > 10_000
