@@ -446,12 +446,12 @@ def perturb_normals(normals: np.ndarray, angle_deg: float, rng: np.random.Genera
     (n, 3) float
         Unit vectors at angle ``angle_deg`` from ``normals``.
     """
-    from graspopt.metrics import tangent_basis
+    from graspopt.contacts import tangent_basis
 
     a = np.asarray(normals, dtype=float)
     if angle_deg == 0.0:
         return a.copy()
-    u, v = tangent_basis(a)
+    u, v = tangent_basis(a).transpose(1, 0, 2)
     phi = rng.uniform(0.0, 2 * math.pi, size=len(a))
     theta = math.radians(angle_deg)
     tangent = np.cos(phi)[:, None] * u + np.sin(phi)[:, None] * v

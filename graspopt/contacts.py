@@ -29,6 +29,7 @@ __all__ = [
     "in_friction_cone",
     "manipulating_forces",
     "skew",
+    "tangent_basis",
 ]
 
 # Below this norm a normal cannot be normalised meaningfully.
@@ -68,6 +69,32 @@ def skew(v: np.ndarray) -> np.ndarray:
     out[..., 0, 1], out[..., 0, 2] = -v[..., 2], v[..., 1]
     out[..., 1, 0], out[..., 1, 2] = v[..., 2], -v[..., 0]
     out[..., 2, 0], out[..., 2, 1] = -v[..., 1], v[..., 0]
+    return out
+
+
+def tangent_basis(normals) -> np.ndarray:
+    """Unit tangents ``(t1, t2)`` with ``(t1, t2, a)`` a right-handed orthonormal frame per contact.
+
+    Branch-free construction of Duff et al., "Building an orthonormal basis, revisited" (2017).
+
+    Parameters
+    ----------
+    normals : (n, 3) float
+        Unit normals.
+
+    Returns
+    -------
+    (n, 2, 3) float
+        ``out[i, 0]`` and ``out[i, 1]`` are the two tangents of contact ``i``.
+    """
+    a = np.asarray(normals, dtype=float)
+    x, y, z = a[:, 0], a[:, 1], a[:, 2]
+    s = np.where(z >= 0.0, 1.0, -1.0)
+    p = -1.0 / (s + z)
+    q = x * y * p
+    out = np.empty((a.shape[0], 2, 3))
+    out[:, 0, 0], out[:, 0, 1], out[:, 0, 2] = 1.0 + s * x * x * p, s * q, -s * x
+    out[:, 1, 0], out[:, 1, 1], out[:, 1, 2] = q, s + y * y * p, -y
     return out
 
 

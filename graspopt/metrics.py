@@ -27,7 +27,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .contacts import Contacts, grasp_matrix
+from .contacts import Contacts, grasp_matrix, tangent_basis
 from .errors import GraspError, SolverError
 
 __all__ = [
@@ -40,7 +40,6 @@ __all__ = [
     "friction_margins",
     "largest_disturbance",
     "primitive_wrenches",
-    "tangent_basis",
     "torque_margin",
     "weight_multiple",
 ]
@@ -162,26 +161,6 @@ def _limits(value, size: int) -> np.ndarray:
     return lim
 
 
-def tangent_basis(normals) -> tuple[np.ndarray, np.ndarray]:
-    """Unit tangents ``u, v`` with ``(u, v, a)`` a right-handed orthonormal frame at each contact.
-
-    Parameters
-    ----------
-    normals : (n, 3) float
-        Unit normals.
-
-    Returns
-    -------
-    u, v : (n, 3) float
-    """
-    a = np.asarray(normals, dtype=float)
-    # Cross with the world axis least aligned with the normal: never near-parallel.
-    helper = np.eye(3)[np.argmin(np.abs(a), axis=1)]
-    u = np.cross(a, helper)
-    u /= np.linalg.norm(u, axis=1, keepdims=True)
-    return u, np.cross(a, u)
-
-
 def _torque_scale(contacts: Contacts, torque_scale, origin: np.ndarray) -> float:
     if torque_scale is None:
         scale = float(np.max(np.linalg.norm(contacts.points - origin, axis=1)))
@@ -230,7 +209,7 @@ def primitive_wrenches(contacts: Contacts, facets: int = 8, torque_scale=None, o
         raise GraspError(f"facets must be an integer >= 3, got {facets!r}")
     o = np.zeros(3) if origin is None else _point(origin, "origin")
     rho = _torque_scale(contacts, torque_scale, o)
-    u, v = tangent_basis(contacts.normals)
+    u, v = tangent_basis(contacts.normals).transpose(1, 0, 2)
     t = 2 * np.pi * np.arange(facets) / facets
     edges = contacts.normals[:, None, :] + contacts.mu[:, None, None] * (
         np.cos(t)[None, :, None] * u[:, None, :] + np.sin(t)[None, :, None] * v[:, None, :]
@@ -437,7 +416,7 @@ class _DisturbanceProgramme:
         elif gravity_torques is not None:
             raise GraspError("gravity_torques needs jacobians and limits")
         soc = np.zeros((3 * n, nx))
-        u, v = tangent_basis(contacts.normals)
+        u, v = tangent_basis(contacts.normals).transpose(1, 0, 2)
         for i in range(n):
             soc[3 * i, 3 * i : 3 * i + 3] = -contacts.mu[i] * contacts.normals[i]
             soc[3 * i + 1, 3 * i : 3 * i + 3] = -u[i]

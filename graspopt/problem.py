@@ -18,26 +18,10 @@ from typing import Any
 
 import numpy as np
 
-from .contacts import Contacts, grasp_matrix
+from .contacts import Contacts, grasp_matrix, tangent_basis
 from .errors import GraspError
 
-__all__ = ["ForceSolution", "GraspProblem", "tangent_bases"]
-
-
-def tangent_bases(normals) -> np.ndarray:
-    """``(n, 2, 3)`` unit tangents ``(t1, t2)`` with ``(t1, t2, a)`` right-handed orthonormal.
-
-    Branch-free construction of Duff et al., "Building an orthonormal basis, revisited" (2017).
-    """
-    a = np.asarray(normals, dtype=float)
-    x, y, z = a[:, 0], a[:, 1], a[:, 2]
-    s = np.where(z >= 0.0, 1.0, -1.0)
-    p = -1.0 / (s + z)
-    q = x * y * p
-    out = np.empty((a.shape[0], 2, 3))
-    out[:, 0, 0], out[:, 0, 1], out[:, 0, 2] = 1.0 + s * x * x * p, s * q, -s * x
-    out[:, 1, 0], out[:, 1, 1], out[:, 1, 2] = q, s + y * y * p, -y
-    return out
+__all__ = ["ForceSolution", "GraspProblem"]
 
 
 def _vector(value, name: str, size: int, *, allow_inf: bool = False) -> np.ndarray:
@@ -91,7 +75,7 @@ class GraspProblem:
     manipulating_normal : (n,) float
         ``a_i . f_mi``.
     tangents : (n, 2, 3) float
-        Tangent bases of the contacts (:func:`tangent_bases`).
+        Tangent bases of the contacts (:func:`graspopt.contacts.tangent_basis`).
     jacobian_t : (k, 3n) float or None
         Stacked ``J^T``, so that ``tau = gravity + jacobian_t @ f.ravel()``.
     gravity : (k,) float or None
@@ -131,7 +115,7 @@ class GraspProblem:
         f_m, *_ = np.linalg.lstsq(self.G, -self.wrench, rcond=None)
         self.manipulating = f_m.reshape(n, 3)
         self.manipulating_normal = np.einsum("ij,ij->i", self.manipulating, contacts.normals)
-        self.tangents = tangent_bases(contacts.normals)
+        self.tangents = tangent_basis(contacts.normals)
 
         self.hand = hand
         self.q = None

@@ -190,9 +190,9 @@ def _draw_mesh(ax, mesh, max_faces: int) -> None:
 
 
 def _draw_cones(ax, contacts: Contacts, length: float) -> None:
-    from .metrics import tangent_basis
+    from .contacts import tangent_basis
 
-    u, v = tangent_basis(contacts.normals)
+    u, v = tangent_basis(contacts.normals).transpose(1, 0, 2)
     t = np.linspace(0.0, 2 * np.pi, 49)
     spokes = np.linspace(0.0, 2 * np.pi, _CONE_EDGES, endpoint=False)
     for i in range(contacts.n):

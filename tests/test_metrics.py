@@ -12,6 +12,7 @@ from scipy.spatial.transform import Rotation
 
 from graspopt import Contacts, GraspError
 from graspopt import metrics as M
+from graspopt.contacts import tangent_basis
 
 RADIUS = 0.04
 
@@ -236,7 +237,7 @@ def test_no_limits_is_unbounded_or_zero():
 def pyramid_lp(c, wrench, facets, mu_scale, fmax, jacobians, g, limits):
     """The same problem with pyramid cones (edges a + mu_scale * mu (cos t u + sin t v)) by HiGHS."""
     n = c.n
-    u, v = M.tangent_basis(c.normals)
+    u, v = tangent_basis(c.normals).transpose(1, 0, 2)
     t = 2 * np.pi * np.arange(facets) / facets
     E = np.zeros((3 * n, n * facets))
     for i in range(n):

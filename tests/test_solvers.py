@@ -9,7 +9,7 @@ import pytest
 import qpsolvers
 
 import graspopt as gp
-from graspopt.problem import tangent_bases
+from graspopt.contacts import tangent_basis
 from graspopt.solvers.socp import OBJECTIVES
 
 G0 = 9.81
@@ -131,7 +131,7 @@ def test_precomputed_data():
     np.testing.assert_allclose(np.linalg.det(frames), 1.0)
     # The axis directions, where a branch-free basis could divide by zero.
     axes = np.array([[0, 0, 1], [0, 0, -1], [1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1e-300, -1.0]], float)
-    t = tangent_bases(axes / np.linalg.norm(axes, axis=1, keepdims=True))
+    t = tangent_basis(axes / np.linalg.norm(axes, axis=1, keepdims=True))
     frames = np.concatenate([t, axes[:, None]], axis=1)
     assert np.isfinite(frames).all()
     np.testing.assert_allclose(frames @ frames.transpose(0, 2, 1), np.broadcast_to(np.eye(3), (6, 3, 3)),
