@@ -336,6 +336,59 @@ def _rotation_z_tilt(angle: float, tilt: int) -> np.ndarray:
     return yaw @ tilts[tilt]
 
 
+class _Collision:
+    """Hand geometries against a placed object mesh: coal BVH, Pinocchio geometry placements.
+
+    The geometry attached to each grasping finger's tip frame (its tip sphere) makes the contact and
+    is exempt; a hand whose tip frame carries no geometry of its own (TriFinger: the tip is part of
+    the distal link's mesh) exempts that link, and the fingertip-sphere test bounds its penetration.
+    """
+
+    def __init__(self, hand, mesh, pose):
+        import coal
+        import pinocchio as pin
+
+        self._coal, self._pin, self.hand = coal, pin, hand
+        self.model = hand.collision_model
+        self.data = self.model.createData()
+        bvh = coal.BVHModelOBBRSS()
+        bvh.beginModel(len(mesh.faces), len(mesh.vertices))
+        bvh.addVertices(np.asarray(mesh.vertices, dtype=float))
+        bvh.addTriangles(np.asarray(mesh.faces, dtype=np.int64))
+        bvh.endModel()
+        self.object = bvh
+        self.placement = coal.Transform3s(pose[:3, :3].copy(), pose[:3, 3].copy())
+        geometries = list(self.model.geometryObjects)
+        self.exempt = set()
+        for name in hand.grasping_fingers:
+            frame = hand.model.getFrameId(hand.fingers[name].tip_frame)
+            own = {i for i, g in enumerate(geometries) if g.parentFrame == frame}
+            joint = hand.model.frames[frame].parentJoint
+            self.exempt |= own or {i for i, g in enumerate(geometries) if g.parentJoint == joint}
+
+    def hits(self, q) -> list[str]:
+        """Names of the non-exempt hand geometries that intersect the object at ``q``."""
+        coal = self._coal
+        self._pin.updateGeometryPlacements(self.hand.model, self.hand.data, self.model, self.data, q)
+        request, hits = coal.CollisionRequest(), []
+        for i, g in enumerate(self.model.geometryObjects):
+            if i in self.exempt:
+                continue
+            M = self.data.oMg[i]
+            if coal.collide(g.geometry, coal.Transform3s(M.rotation, M.translation), self.object,
+                            self.placement, request, coal.CollisionResult()):
+                hits.append(g.name)
+        return hits
+
+
+def _tip_penetration(mesh, pose, tips, radii) -> float:
+    """How deep the deepest fingertip sphere sinks into the placed mesh, metres (>= 0)."""
+    import trimesh
+
+    local = (np.asarray(tips) - pose[:3, 3]) @ pose[:3, :3]
+    return float(np.max(np.maximum(0.0, trimesh.proximity.signed_distance(mesh, local) + radii)))
+
+
 def make_geometry(hand_name: str, object_name: str, sample: int, seed: int = 0,
                   closure_mu: float = 0.5) -> Geometry:
     """Generate the ``sample``-th contact triple of an object in a hand, deterministically.
@@ -348,8 +401,8 @@ def make_geometry(hand_name: str, object_name: str, sample: int, seed: int = 0,
     workspace. Random triples, one candidate per finger, with room for the fingertips and a positive
     Ferrari–Canny epsilon (4-edge pyramids inscribed in the cones of ``closure_mu``, so the triple is
     force closure with the cones too), go to the hand's IK; the first one it reaches within
-    tolerance with no hand link intersecting the object and no fingertip sinking into it (coal, via
-    the planner's collision check) is the geometry.
+    tolerance with no hand link intersecting the object and no fingertip sinking into it
+    (:class:`_Collision`) is the geometry.
 
     Returns
     -------
@@ -361,7 +414,6 @@ def make_geometry(hand_name: str, object_name: str, sample: int, seed: int = 0,
     import graspopt
     from graspopt.metrics import ferrari_canny
     from graspopt.objects import true_normal
-    from graspopt.planner import _CollisionChecker, _tip_penetration
 
     hand = load_hand(hand_name)
     mesh = load_object(object_name)
@@ -411,11 +463,11 @@ def make_geometry(hand_name: str, object_name: str, sample: int, seed: int = 0,
             if not ok:
                 reasons["fingertip IK failed"] += 1
                 continue
-            checker = checker or _CollisionChecker(hand, mesh, pose, fingers)
-            if checker.colliding_links(q):
+            checker = checker or _Collision(hand, mesh, pose)
+            if checker.hits(q):
                 reasons["a hand link intersects the object"] += 1
                 continue
-            if _tip_penetration(mesh, pose, hand.fingertip_positions(q), radii).max() > _TIP_PENETRATION:
+            if _tip_penetration(mesh, pose, hand.fingertip_positions(q), radii) > _TIP_PENETRATION:
                 reasons["a fingertip sinks into the object"] += 1
                 continue
             return Geometry(hand_name, object_name, sample, P, A, np.asarray(q, float), pose, com,
