@@ -127,7 +127,7 @@ SETTINGS = {
     "tiny": Settings(
         name="tiny",
         hands=("paper",),
-        objects=("cylinder", "box"),
+        objects=("box", "sphere"),
         samples=1,
         mus=(0.5, 0.8),
         loads=(0.1,),
@@ -151,7 +151,7 @@ SETTINGS = {
             "box", "cylinder", "sphere", "capsule", "cone", "duck", "bunny",
             *(f"random/{i:03d}" for i in range(0, 500, 40)),
         ),
-        samples=5,
+        samples=8,
         mus=(0.2, 0.3, 0.5, 0.8, 1.0),
         loads=(0.1, 0.4),
         noises=(0.0, 2.0, 5.0, 10.0, VISION),

@@ -74,11 +74,11 @@ def test_perturbed_normals_are_unit_and_off_by_the_angle():
 
 
 def test_geometry_is_reachable_on_the_surface_and_deterministic():
-    g = make_geometry("paper", "duck", 1)
+    g = make_geometry("trifinger", "duck", 1)
     assert g.ok, g.reason
-    again = make_geometry("paper", "duck", 1)
+    again = make_geometry("trifinger", "duck", 1)
     np.testing.assert_array_equal(g.points, again.points)
-    hand = graspopt.load_hand("paper")
+    hand = graspopt.load_hand("trifinger")
     radii = np.array([hand.fingers[f].tip_radius for f in hand.grasping_fingers])
     # Fingertip spheres touch the contact points from outside the object.
     np.testing.assert_allclose(hand.fingertip_positions(g.q), g.points - radii[:, None] * g.true_normals,
