@@ -307,7 +307,7 @@ def _candidate_triples(mesh, pose, ws, hand, n_triples, n_surface, rng, placed=N
         if not lit.any():
             return None, None, None, "no surface point the laser can light in this placement"
         pts, normals = pts[lit], normals[lit]
-    reach_tol = max(1.5 * ws.spacing, 0.003)
+    reach_tol = max(1.0 * ws.spacing, 0.002)
     reachable, nearest_sample = [], []
     for i, name in enumerate(ws.fingers):
         rho = hand.fingers[name].tip_radius

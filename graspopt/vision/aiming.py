@@ -352,7 +352,7 @@ def _check_mesh_views(T_L, T_C, target, grazing_deg, normal, caster):
     return ""
 
 
-def laser_reachable(hand, mesh, points, normals, grazing_deg: float = 75.0, max_miss_deg: float = 6.0,
+def laser_reachable(hand, mesh, points, normals, grazing_deg: float = 75.0, max_miss_deg: float = 15.0,
                     grid: tuple[int, int] = (36, 12)) -> np.ndarray:
     """Which surface points the laser can plausibly light: a cheap screen before :func:`aim_sensors`.
 
