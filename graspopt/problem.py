@@ -238,6 +238,16 @@ class ForceSolution:
     problem: GraspProblem = field(repr=False)
     extras: dict[str, Any] = field(default_factory=dict, repr=False)
 
+    @classmethod
+    def infeasible(cls, problem: GraspProblem, method: str, status: str, reason: str,
+                   extras: dict | None = None) -> ForceSolution:
+        """The result of a method that found no forces: zero forces, ``feasible=False``, a reason."""
+        return cls(
+            forces=np.zeros((problem.n, 3)), torques=None, intensity=None, feasible=False, objective=None,
+            status=status, solve_time=0.0, method=method, reason=reason, problem=problem,
+            extras={} if extras is None else extras,
+        )
+
     @property
     def interval(self):
         """The incircle's intensity :class:`~graspopt.Interval`, or None for other methods."""

@@ -30,10 +30,7 @@ __all__ = ["solve_incircle"]
 
 
 def _infeasible(problem, status, reason, extras) -> ForceSolution:
-    return ForceSolution(
-        forces=np.zeros((problem.n, 3)), torques=None, intensity=None, feasible=False, objective=None,
-        status=status, solve_time=0.0, method="incircle", reason=reason, problem=problem, extras=extras,
-    )
+    return ForceSolution.infeasible(problem, "incircle", status, reason, extras)
 
 
 def solve_incircle(

@@ -187,12 +187,11 @@ def solve_qp_pyramid(
     extras = {"solver": solver, "facets": facets, "outer": outer, "objective_name": objective}
     if not sol.found or sol.x is None or not np.isfinite(sol.x).all():
         if _polyhedron_infeasible(G_in, h_in, A_eq, b_eq):
-            return ForceSolution(
-                forces=np.zeros((n, 3)), torques=None, intensity=None, feasible=False, objective=None,
-                status=status, solve_time=0.0, method="qp",
-                reason=f"no forces in the {'outer' if outer else 'inner'} {facets}-facet friction pyramids "
+            return ForceSolution.infeasible(
+                problem, "qp", status,
+                f"no forces in the {'outer' if outer else 'inner'} {facets}-facet friction pyramids "
                 "balance the load within the torque limits",
-                problem=problem, extras=extras,
+                extras,
             )
         raise SolverError("the pyramid QP has a solution the backend did not find", backend=solver,
                           status=status)

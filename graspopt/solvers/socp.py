@@ -209,12 +209,11 @@ def _result(problem, objective, backend, data, ok, f, aux, status, extras) -> Fo
     n = problem.n
     extras = {"objective_name": objective, "backend": backend, **extras}
     if not ok:
-        return ForceSolution(
-            forces=np.zeros((n, 3)), torques=None, intensity=None, feasible=False, objective=None,
-            status=status, solve_time=0.0, method="socp",
-            reason=f"{backend} proved the SOCP infeasible ({status}): no forces in the friction cones "
+        return ForceSolution.infeasible(
+            problem, "socp", status,
+            f"{backend} proved the SOCP infeasible ({status}): no forces in the friction cones "
             "balance the load within the torque limits",
-            problem=problem, extras=extras,
+            extras,
         )
     forces = f.reshape(n, 3)
     internal_normal = np.einsum("ij,ij->i", forces, data.normals) - data.fm_normal
