@@ -18,6 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ._validate import as_rows
 from .errors import GraspError
 
 __all__ = [
@@ -34,23 +35,6 @@ __all__ = [
 
 # Below this norm a normal cannot be normalised meaningfully.
 _MIN_NORMAL_NORM = 1e-12
-
-
-def _as_vectors(value, name: str, n: int | None = None) -> np.ndarray:
-    """Validate an ``(n, 3)`` array of finite floats, naming the field and contact on error."""
-    try:
-        arr = np.array(value, dtype=float)
-    except (TypeError, ValueError) as exc:
-        raise GraspError(f"{name} must be an (n, 3) array of numbers: {exc}") from None
-    if arr.ndim != 2 or arr.shape[1] != 3:
-        raise GraspError(f"{name} must have shape (n, 3), got {arr.shape}")
-    if n is not None and arr.shape[0] != n:
-        raise GraspError(f"{name} has {arr.shape[0]} rows, expected {n} (one per contact)")
-    bad = ~np.isfinite(arr).all(axis=1)
-    if bad.any():
-        i = int(np.flatnonzero(bad)[0])
-        raise GraspError(f"{name}[{i}] is not finite: {arr[i].tolist()}")
-    return arr
 
 
 def skew(v: np.ndarray) -> np.ndarray:
@@ -118,7 +102,7 @@ def grasp_matrix(points, origin=None) -> np.ndarray:
     -------
     (6, 3n) float
     """
-    r = _as_vectors(points, "points")
+    r = as_rows(points, "points")
     if origin is not None:
         o = np.asarray(origin, dtype=float)
         if o.shape != (3,) or not np.isfinite(o).all():
@@ -229,10 +213,10 @@ class Contacts:
     mu: np.ndarray
 
     def __init__(self, points, normals, mu=0.5):
-        p = _as_vectors(points, "points")
+        p = as_rows(points, "points")
         if p.shape[0] == 0:
             raise GraspError("points is empty: a grasp needs at least one contact")
-        a = _as_vectors(normals, "normals", p.shape[0])
+        a = as_rows(normals, "normals", p.shape[0])
         norms = np.linalg.norm(a, axis=1)
         small = norms < _MIN_NORMAL_NORM
         if small.any():

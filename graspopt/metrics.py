@@ -27,6 +27,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ._validate import as_limits, as_vector
 from .contacts import Contacts, grasp_matrix, tangent_basis
 from .errors import GraspError, SolverError
 
@@ -63,16 +64,6 @@ def _contacts(contacts) -> Contacts:
     if not isinstance(contacts, Contacts):
         raise GraspError(f"contacts must be a graspopt.Contacts, got {type(contacts).__name__}")
     return contacts
-
-
-def _point(value, name: str) -> np.ndarray:
-    try:
-        p = np.array(value, dtype=float)
-    except (TypeError, ValueError) as exc:
-        raise GraspError(f"{name} must be a (3,) vector of numbers: {exc}") from None
-    if p.shape != (3,) or not np.isfinite(p).all():
-        raise GraspError(f"{name} must be a finite (3,) vector, got {p.tolist()}")
-    return p
 
 
 def friction_margins(contacts: Contacts, forces) -> dict:
@@ -124,41 +115,12 @@ def torque_margin(torques, limits) -> float:
     -------
     float
     """
-    tau = _vector(torques, "torques")
-    lim = _limits(limits, tau.shape[0])
+    tau = as_vector(torques, "torques")
+    lim = as_limits(limits, "limits", tau.shape[0])
     finite = np.isfinite(lim)
     if not finite.any():
         return 1.0
     return float(1.0 - np.max(np.abs(tau[finite]) / lim[finite]))
-
-
-def _vector(value, name: str, size: int | None = None) -> np.ndarray:
-    try:
-        v = np.array(value, dtype=float)
-    except (TypeError, ValueError) as exc:
-        raise GraspError(f"{name} must be a 1-D array of numbers: {exc}") from None
-    if v.ndim != 1 or (size is not None and v.shape[0] != size):
-        want = "(nv,)" if size is None else f"({size},)"
-        raise GraspError(f"{name} must have shape {want}, got {v.shape}")
-    bad = ~np.isfinite(v)
-    if bad.any():
-        k = int(np.flatnonzero(bad)[0])
-        raise GraspError(f"{name}[{k}] is not finite: {v[k]}")
-    return v
-
-
-def _limits(value, size: int) -> np.ndarray:
-    try:
-        lim = np.array(value, dtype=float)
-    except (TypeError, ValueError) as exc:
-        raise GraspError(f"limits must be a 1-D array of numbers: {exc}") from None
-    if lim.shape != (size,):
-        raise GraspError(f"limits must have shape ({size},), got {lim.shape}")
-    bad = ~(lim > 0)  # catches NaN too
-    if bad.any():
-        k = int(np.flatnonzero(bad)[0])
-        raise GraspError(f"limits[{k}] must be > 0 (inf for none), got {lim[k]}")
-    return lim
 
 
 def _torque_scale(contacts: Contacts, torque_scale, origin: np.ndarray) -> float:
@@ -207,7 +169,7 @@ def primitive_wrenches(contacts: Contacts, facets: int = 8, torque_scale=None, o
     contacts = _contacts(contacts)
     if not isinstance(facets, (int, np.integer)) or facets < 3:
         raise GraspError(f"facets must be an integer >= 3, got {facets!r}")
-    o = np.zeros(3) if origin is None else _point(origin, "origin")
+    o = np.zeros(3) if origin is None else as_vector(origin, "origin", 3)
     rho = _torque_scale(contacts, torque_scale, o)
     u, v = tangent_basis(contacts.normals).transpose(1, 0, 2)
     t = 2 * np.pi * np.arange(facets) / facets
@@ -276,7 +238,7 @@ def epsilon_quality(contacts: Contacts, facets: int = 8, torque_scale=None, orig
     from scipy.spatial import ConvexHull, QhullError
 
     contacts = _contacts(contacts)
-    o = np.zeros(3) if origin is None else _point(origin, "origin")
+    o = np.zeros(3) if origin is None else as_vector(origin, "origin", 3)
     rho = _torque_scale(contacts, torque_scale, o)
     wrenches = primitive_wrenches(contacts, facets, rho, o)
     centred = wrenches - wrenches.mean(axis=0)
@@ -398,8 +360,8 @@ class _DisturbanceProgramme:
             if not np.isfinite(J).all():
                 raise GraspError("jacobians contains a non-finite entry")
             nv = J.shape[1]
-            g = np.zeros(nv) if gravity_torques is None else _vector(gravity_torques, "gravity_torques", nv)
-            lim = _limits(limits, nv)
+            g = np.zeros(nv) if gravity_torques is None else as_vector(gravity_torques, "gravity_torques", nv)
+            lim = as_limits(limits, "limits", nv)
             finite = np.isfinite(lim)
             JT = np.hstack([J.T, np.zeros((nv, 1))])[finite]
             nonneg += [JT, -JT]
@@ -528,10 +490,10 @@ def largest_disturbance(
         When Clarabel fails numerically (not on infeasibility or unboundedness).
     """
     contacts = _contacts(contacts)
-    w = _vector(direction_wrench, "direction_wrench", 6)
+    w = as_vector(direction_wrench, "direction_wrench", 6)
     if not np.any(w):
         raise GraspError("direction_wrench is zero: it has no direction")
-    o = None if origin is None else _point(origin, "origin")
+    o = None if origin is None else as_vector(origin, "origin", 3)
     J, g, lim = _hand_terms(contacts, hand, q, jacobians, gravity_torques, limits)
     return _DisturbanceProgramme(contacts, o, max_normal, J, g, lim).solve(w)
 
@@ -586,7 +548,7 @@ def weight_multiple(
         raise GraspError(f"mass must be finite and > 0, got {mass!r}")
     if not (math.isfinite(gravity) and gravity > 0):
         raise GraspError(f"gravity must be finite and > 0, got {gravity!r}")
-    c = _point(centre_of_mass, "centre_of_mass")
+    c = as_vector(centre_of_mass, "centre_of_mass", 3)
     if directions is None:
         d = AXIS_DIRECTIONS.copy()
     else:

@@ -18,24 +18,11 @@ from typing import Any
 
 import numpy as np
 
+from ._validate import as_limits, as_vector
 from .contacts import Contacts, grasp_matrix, tangent_basis
 from .errors import GraspError
 
 __all__ = ["ForceSolution", "GraspProblem"]
-
-
-def _vector(value, name: str, size: int, *, allow_inf: bool = False) -> np.ndarray:
-    try:
-        arr = np.array(value, dtype=float).ravel()
-    except (TypeError, ValueError) as exc:
-        raise GraspError(f"{name} must be a ({size},) array of numbers: {exc}") from None
-    if arr.shape != (size,):
-        raise GraspError(f"{name} must have shape ({size},), got {np.shape(value)}")
-    bad = np.isnan(arr) if allow_inf else ~np.isfinite(arr)
-    if bad.any():
-        j = int(np.flatnonzero(bad)[0])
-        raise GraspError(f"{name}[{j}] is not {'a number' if allow_inf else 'finite'}: {arr[j]}")
-    return arr
 
 
 class GraspProblem:
@@ -109,8 +96,8 @@ class GraspProblem:
             raise GraspError(f"contacts must be a graspopt.Contacts, got {type(contacts).__name__}")
         self.contacts = contacts
         n = contacts.n
-        self.wrench = _vector(wrench, "wrench", 6)
-        self.origin = None if origin is None else _vector(origin, "origin", 3)
+        self.wrench = as_vector(wrench, "wrench", 6)
+        self.origin = None if origin is None else as_vector(origin, "origin", 3)
         self.G = grasp_matrix(contacts.points, self.origin)
         f_m, *_ = np.linalg.lstsq(self.G, -self.wrench, rcond=None)
         self.manipulating = f_m.reshape(n, 3)
@@ -163,13 +150,9 @@ class GraspProblem:
             mats.append(J)
         k = mats[0].shape[1]
         self.jacobian_t = np.hstack([J.T for J in mats])
-        self.gravity = np.zeros(k) if gravity is None else _vector(gravity, "gravity_torques", k)
+        self.gravity = np.zeros(k) if gravity is None else as_vector(gravity, "gravity_torques", k)
         if limits is not None:
-            lim = _vector(limits, "torque_limits", k, allow_inf=True)
-            if (lim <= 0).any():
-                j = int(np.flatnonzero(lim <= 0)[0])
-                raise GraspError(f"torque_limits[{j}] must be > 0, got {lim[j]}")
-            self.torque_limits = lim
+            self.torque_limits = as_limits(limits, "torque_limits", k)
         if names is None:
             self.joint_names = tuple(f"#{j}" for j in range(k))
         else:
