@@ -809,9 +809,9 @@ def held_after_mujoco(hand, name):
     ["box", pytest.param("random/001", marks=pytest.mark.slow), pytest.param("duck", marks=pytest.mark.slow)],
 )
 def test_measure_posture_after_a_mujoco_hold(paper_hand, name):
-    """Fig. 7 after a simulated hold: exact sensing recovers the settled pose to 0.1 mm and 0.1 deg in
-    every direction the scan constrains, and the default error model stays within 1 mm and 1 deg
-    over seeded scans (each scan draws its own calibration and encoder errors)."""
+    """Fig. 7 after a simulated hold: exact sensing recovers the settled pose to 0.1 mm and 0.1 deg, and
+    the default error model stays within 1 mm and 1 deg over seeded scans (each scan draws its own
+    calibration and encoder errors)."""
     import graspopt
 
     mesh, grasp, hold = held_after_mujoco(paper_hand, name)
@@ -819,23 +819,22 @@ def test_measure_posture_after_a_mujoco_hold(paper_hand, name):
     settled = hold.settled_pose
     exact = graspopt.measure_posture(paper_hand, mesh, grasp, settled, errors=SensorErrors.exact())
     assert exact.n_valid >= 30
-    offset = exact.pose[:3, 3] - settled[:3, 3]
     if name == "box":
-        # The laser's beam passes through its bending joint, below the box's top face (planned 25 mm
-        # above the workspace centre), and the palm-side face faces away from both sensors: no face
-        # fixes the height, and the scan says so instead of inventing it.
-        assert exact.estimate.rank == 5
-        np.testing.assert_allclose(np.abs(exact.estimate.free_directions), [[0, 0, 0, 0, 0, 1]], atol=1e-3)
-        assert "translation along z unobserved" in exact.summary()
-        assert abs(exact.pose[2, 3] - grasp.object_pose[2, 3]) < 1e-5  # kept at the plan's height
-        offset[2] = 0.0
-    else:
-        assert exact.estimate.rank == 6
+        # The laser's beam passes through its bending joint, below the box's top face, and the
+        # palm-side face faces away from both sensors: no face fixes the height. The stripes' ends
+        # on the top and bottom edges do; without them the height is free.
+        assert exact.estimate.n_edges >= 20
+        faces_only = graspopt.measure_posture(
+            paper_hand, mesh, grasp, settled, errors=SensorErrors.exact(), edges=False
+        )
+        assert faces_only.estimate.rank == 5 and faces_only.estimate.n_edges == 0
+        np.testing.assert_allclose(np.abs(faces_only.estimate.free_directions), [[0, 0, 0, 0, 0, 1]], atol=1e-3)
+    assert exact.estimate.rank == 6
+    offset = exact.pose[:3, 3] - settled[:3, 3]
     assert np.linalg.norm(offset) < 1e-4 and np.degrees(exact.error[1]) < 0.1
     noisy = [graspopt.measure_posture(paper_hand, mesh, grasp, settled, rng=seed) for seed in range(5)]
+    assert all(m.estimate.rank == 6 for m in noisy)
     shifts = np.array([m.pose[:3, 3] - settled[:3, 3] for m in noisy])
-    if name == "box":  # the free height is the settling's, not the sensor's
-        shifts[:, 2] = 0.0
     rotation = np.degrees([m.error[1] for m in noisy])
     assert np.linalg.norm(shifts, axis=1).max() < 1e-3 and rotation.max() < 1.0, (shifts, rotation)
     noisy = noisy[0]

@@ -1,13 +1,15 @@
 """3-D vision in the hand: a simulated cross-laser range finder and camera, aiming, posture estimation.
 
 See :mod:`graspopt.vision.cross` for the sensor model and the paper's range/normal algorithm,
-:mod:`graspopt.vision.aiming` for pointing the sensing fingers and :mod:`graspopt.vision.posture`
-for estimating a grasped object's pose from measurements.
+:mod:`graspopt.vision.aiming` for pointing the sensing fingers, :mod:`graspopt.vision.edges` for the
+stripes' ends on the object's creases and :mod:`graspopt.vision.posture` for estimating a grasped
+object's pose from measurements.
 """
 
 from .aiming import aim_sensors, aimings, back_off_fingers, laser_reachable, measure_contact, point_finger
 from .camera import Camera, look_at, rig_poses
 from .cross import REASONS, CrossMeasurement, RayCaster, measure_cross, measure_with_hand, placed_copy
+from .edges import stripe_ends, stripe_ends_with_hand
 from .occlusion import hand_occluders
 from .posture import (
     PoseEstimate,
@@ -48,4 +50,6 @@ __all__ = [
     "rig_poses",
     "ring_scan",
     "scan_with_hand",
+    "stripe_ends",
+    "stripe_ends_with_hand",
 ]

@@ -10,6 +10,12 @@ current estimate, ``x_i = T^-1 p_i`` in the object frame, ``c_i`` its closest po
 
 and moves the points by the rotation ``exp([omega]x)`` about their centroid ``x_bar`` and ``t``.
 Measured normals (inward) reject correspondences whose face disagrees with them.
+
+Edge points ``e_j`` (where a stripe leaves a face at a crease, :mod:`graspopt.vision.edges`) lie on
+the mesh's creases: each is matched to its nearest crease segment, of direction ``d_j``, and adds
+the point-to-line residuals ``n \\cdot (y_j - c_j)`` for the two unit vectors ``n`` across it
+(orthogonal to ``d_j``), rows of the same form as a plane's. They fix the pose across an edge that
+no measured face constrains (a box held with its top and bottom faces unlit: its height).
 """
 
 from __future__ import annotations
@@ -23,6 +29,7 @@ from ..errors import GraspError
 from ..objects import check_mesh
 from .camera import Camera, as_pose, look_at
 from .cross import CrossMeasurement, measure_cross
+from .edges import crease_segments, nearest_on_segments, stripe_ends_with_hand
 
 # Budgets on the ICP's iterations (each one a nearest-point query of every point) and on a ring
 # scan's rigs (each one a simulated measurement).
@@ -52,6 +59,8 @@ class PoseEstimate:
         The pose directions the points leave free, at the solution, in the points' frame: unit
         rows ``(omega, t)`` of a rotation about the points' centroid (scaled by their RMS spread)
         and a translation; e.g. ``(0, 0, 0, 0, 0, 1)`` when nothing fixes the height.
+    n_edges : int
+        Edge points matched to a crease (each two residuals).
     """
 
     pose: np.ndarray
@@ -61,6 +70,7 @@ class PoseEstimate:
     rank: int
     n_used: int
     free_directions: np.ndarray = field(default_factory=lambda: np.empty((0, 6)))
+    n_edges: int = 0
 
 
 def _rotation(omega: np.ndarray) -> np.ndarray:
@@ -85,6 +95,8 @@ def estimate_pose(
     max_normal_angle_deg: float = 45.0,
     max_distance: float | None = None,
     rank_tol: float = 1e-4,
+    edges=None,
+    crease_deg: float = 20.0,
 ) -> PoseEstimate:
     """Estimate an object's pose from surface points by point-to-plane ICP.
 
@@ -109,23 +121,22 @@ def estimate_pose(
     rank_tol : float
         A pose direction counts as constrained when its eigenvalue of ``J^T J`` (rotations scaled by
         the points' RMS spread) exceeds ``rank_tol`` times the largest; the others are left alone.
+    edges : (k, 3) float, optional
+        Measured points on the object's creases (hand frame,
+        :func:`graspopt.vision.stripe_ends`), matched to the nearest crease (point-to-line); those
+        farther than ``max_distance`` are dropped.
+    crease_deg : float
+        The mesh edges that are creases: a dihedral angle above this, degrees.
 
     Returns
     -------
     PoseEstimate
     """
     check_mesh(mesh)
-    p = as_float_array(points, "points")
-    if p.ndim != 2 or p.shape[1] != 3 or len(p) < 6 or not np.all(np.isfinite(p)):
-        raise GraspError(f"points must be finite with shape (n >= 6, 3), got {p.shape}")
-    nrm = None
-    if normals is not None:
-        nrm = as_float_array(normals, "normals")
-        if nrm.shape != p.shape or not np.all(np.isfinite(nrm)):
-            raise GraspError(f"normals must be finite with the shape of points {p.shape}, got {nrm.shape}")
-        nrm, lengths = unit_rows(nrm)
-        if (lengths == 0).any():
-            raise GraspError(f"normals[{int(np.argmin(lengths))}] is zero")
+    p, nrm, e = _checked_points(points, normals, edges)
+    segments = crease_segments(mesh, crease_deg) if len(e) else None
+    if len(e) and not len(segments):
+        raise GraspError(f"edges given, but the mesh has no crease sharper than {crease_deg} deg")
     T = np.eye(4) if initial is None else as_pose(initial, "initial").copy()
     max_iterations = as_count(max_iterations, "max_iterations", low=1, high=_MAX_ICP_ITERATIONS)
     cos_limit = np.cos(np.radians(max_normal_angle_deg))
@@ -142,29 +153,26 @@ def estimate_pose(
             keep &= dist <= max_distance
         return x[keep], closest[keep], m[keep], dist[keep]
 
-    converged, rank, iterations, free = False, 0, 0, np.empty((0, 6))
+    def edge_rows(T):
+        """Object-frame edge points, their closest crease points and the two normals across it."""
+        y = (e - T[:3, 3]) @ T[:3, :3]
+        if not len(y):
+            return y, y, np.empty((0, 2, 3))
+        closest, dist, index = nearest_on_segments(y, segments)
+        keep = dist <= max_distance if max_distance is not None else np.ones(len(y), dtype=bool)
+        return y[keep], closest[keep], _across(segments[index[keep]])
+
+    converged, rank, iterations, free = False, 0, 0, np.empty((0, 6))  # free: object frame until the end
     for iterations in range(1, max_iterations + 1):  # noqa: B007 (the count is reported)
         x, closest, m, _ = correspondences(T)
         if len(x) < 6:
             break
-        centre = x.mean(axis=0)
-        length = max(np.sqrt(np.mean(np.sum((x - centre) ** 2, axis=1))), 1e-9)
-        # Rotation columns scaled by the points' spread, so rank and damping compare like with like.
-        J = np.column_stack([np.cross(x - centre, m) / length, m])
-        r = np.einsum("ij,ij->i", m, x - closest)
-        # Gauss-Newton step restricted to the directions the points constrain: a symmetric object's
-        # free directions (a cylinder's spin) keep their initial value instead of drifting.
-        eig, V = np.linalg.eigh(J.T @ J)
-        constrained = eig > rank_tol * max(eig.max(), 1e-300)
-        rank = int(np.count_nonzero(constrained))
-        free = V[:, ~constrained].T  # object frame, turned into the points' frame below
-        step = -V[:, constrained] @ ((V[:, constrained].T @ (J.T @ r)) / eig[constrained])
-        omega, t = step[:3] / length, step[3:]
-        R = _rotation(omega)
-        # x' = R (x - centre) + centre + t applied in the object frame, i.e. T^-1 <- D T^-1.
-        D = np.eye(4)
-        D[:3, :3] = R
-        D[:3, 3] = centre + t - R @ centre
+        y, on_crease, across = edge_rows(T)
+        # Each edge point counts twice, once per direction across its crease, as a plane's point.
+        x_all = np.concatenate([x, np.repeat(y, 2, axis=0)])
+        m_all = np.concatenate([m, across.reshape(-1, 3)])
+        c_all = np.concatenate([closest, np.repeat(on_crease, 2, axis=0)])
+        D, rank, free, omega, t = _step(x_all, m_all, c_all, rank_tol)
         T = T @ np.linalg.inv(D)
         if np.linalg.norm(t) < tol_translation and np.linalg.norm(omega) < tol_rotation:
             converged = True
@@ -172,7 +180,64 @@ def estimate_pose(
     x, closest, _, dist = correspondences(T)
     rms = float(np.sqrt(np.mean(dist**2))) if len(dist) else np.inf
     free = np.hstack([free[:, :3] @ T[:3, :3].T, free[:, 3:] @ T[:3, :3].T])
-    return PoseEstimate(T, rms, iterations, converged, rank, len(x), free)
+    return PoseEstimate(T, rms, iterations, converged, rank, len(x), free, len(edge_rows(T)[0]))
+
+
+def _step(x, m, closest, rank_tol):
+    """One Gauss-Newton step of point-to-plane ICP on the object-frame points ``x`` (n, 3), their
+    planes' points ``closest`` and unit normals ``m``.
+
+    Returns the move ``D`` (4, 4) of the points (``T^-1 <- D T^-1``), the rank, the free directions
+    (object frame), and the step's rotation and translation.
+    """
+    centre = x.mean(axis=0)
+    length = max(np.sqrt(np.mean(np.sum((x - centre) ** 2, axis=1))), 1e-9)
+    # Rotation columns scaled by the points' spread, so rank and damping compare like with like.
+    J = np.column_stack([np.cross(x - centre, m) / length, m])
+    r = np.einsum("ij,ij->i", m, x - closest)
+    # Gauss-Newton step restricted to the directions the points constrain: a symmetric object's
+    # free directions (a cylinder's spin) keep their initial value instead of drifting.
+    eig, V = np.linalg.eigh(J.T @ J)
+    constrained = eig > rank_tol * max(eig.max(), 1e-300)
+    free = V[:, ~constrained].T
+    step = -V[:, constrained] @ ((V[:, constrained].T @ (J.T @ r)) / eig[constrained])
+    omega, t = step[:3] / length, step[3:]
+    R = _rotation(omega)
+    # x' = R (x - centre) + centre + t applied in the object frame.
+    D = np.eye(4)
+    D[:3, :3] = R
+    D[:3, 3] = centre + t - R @ centre
+    return D, int(np.count_nonzero(constrained)), free, omega, t
+
+
+def _checked_points(points, normals, edges):
+    """``estimate_pose``'s points (n, 3), unit normals (n, 3) or None, and edge points (k, 3), checked."""
+    p = as_float_array(points, "points")
+    if p.ndim != 2 or p.shape[1] != 3 or len(p) < 6 or not np.all(np.isfinite(p)):
+        raise GraspError(f"points must be finite with shape (n >= 6, 3), got {p.shape}")
+    nrm = None
+    if normals is not None:
+        nrm = as_float_array(normals, "normals")
+        if nrm.shape != p.shape or not np.all(np.isfinite(nrm)):
+            raise GraspError(f"normals must be finite with the shape of points {p.shape}, got {nrm.shape}")
+        nrm, lengths = unit_rows(nrm)
+        if (lengths == 0).any():
+            raise GraspError(f"normals[{int(np.argmin(lengths))}] is zero")
+    e = np.empty((0, 3)) if edges is None else as_float_array(edges, "edges")
+    if e.ndim != 2 or e.shape[1] != 3 or not np.all(np.isfinite(e)):
+        raise GraspError(f"edges must be finite with shape (k, 3), got {e.shape}")
+    return p, nrm, e
+
+
+def _across(segments: np.ndarray) -> np.ndarray:
+    """Two unit vectors (k, 2, 3) orthogonal to each segment (k, 2, 3) and to each other."""
+    d = segments[:, 1] - segments[:, 0]
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    # Any vector not along d: the coordinate axis least aligned with it.
+    helper = np.eye(3)[np.argmin(np.abs(d), axis=1)]
+    first = np.cross(d, helper)
+    first /= np.linalg.norm(first, axis=1, keepdims=True)
+    return np.stack([first, np.cross(d, first)], axis=1)
 
 
 def pose_error(estimated, true) -> tuple[float, float]:
@@ -407,12 +472,15 @@ def measure_posture(
     rng=None,
     ring_angles=None,
     bends=None,
+    edges: bool = True,
 ) -> PostureResult:
     """Measure a grasped object's posture with the hand's sensing fingers (the paper's Fig. 7).
 
     With the hand in the grasp's configuration (the grasping fingers on the object, whose links
     occlude), the laser finger sweeps around the object (:func:`scan_with_hand`) and ICP
-    (:func:`estimate_pose`, point-to-plane, starting from the planned pose) recovers the pose. The
+    (:func:`estimate_pose`, point-to-plane, starting from the planned pose) recovers the pose from
+    the measured points and, at each scan posture, the ends of the stripes where they leave a face
+    at a crease (:func:`graspopt.vision.stripe_ends_with_hand`; point-to-line). The
     contacts are then where the fingertip spheres touch the object at that pose (the nearest
     surface points to the tip centres, with the inward face normals), and the grasp's force method
     is solved there again under the weight at the measured centre of mass.
@@ -440,6 +508,10 @@ def measure_posture(
         object of 5-9 cm meets 100-200): a thin object's rim, which alone fixes its in-plane
         position, then gets enough points (random/003, 33 mm thick: 0.9 mm worst error over six
         seeded scans with 16 x 13 postures, 0.6 mm with these).
+    edges : bool
+        Also use the stripes' ends on the object's creases. They fix what no lit face can: the
+        paper hand's lasers, level with their bending joints, never light a held box's top or
+        bottom face, and its height comes from the ends of the stripes on its sides.
 
     Returns
     -------
@@ -450,10 +522,6 @@ def measure_posture(
     GraspError
         Fewer than six valid measurements (nothing to fit).
     """
-    from ..contacts import Contacts
-    from ..problem import GraspProblem
-    from ..solvers import solve
-
     as_hand(hand)
     check_mesh(mesh)
     mass = as_real(mass, "mass", low=0.0, low_open=True)
@@ -472,17 +540,32 @@ def measure_posture(
     if bends is None:  # a wide sweep: the held object's faces at every height the laser sees
         sweep = hand.neutral()[bend] + np.linspace(-0.8, 1.6, _SCAN_BENDS)
         bends = np.clip(sweep, hand.lower[bend], hand.upper[bend])
-    scan = scan_with_hand(hand, held, ring_angles, bends, q0=grasp.q, rng=rng, errors=errors)
+    gen = np.random.default_rng(rng) if not isinstance(rng, np.random.Generator) else rng
+    scan = scan_with_hand(hand, held, ring_angles, bends, q0=grasp.q, rng=gen, errors=errors)
     points, normals = measurements_to_arrays(scan)
     if len(points) < 6:
         raise GraspError(
             f"measure_posture: {len(points)} valid measurements of {len(scan)} scan postures; "
             "need 6 to fit a pose"
         )
-    estimate = estimate_pose(mesh, points, normals, initial=planned, max_distance=0.005)
+    ends = None
+    if edges:  # after the scan, so that its measurements draw as without the edges
+        ends = [stripe_ends_with_hand(hand, q, held, rng=gen, errors=errors) for q, _ in scan]
+        ends = np.vstack([np.empty((0, 3)), *ends])
+    estimate = estimate_pose(mesh, points, normals, initial=planned, max_distance=0.005, edges=ends)
     pose = estimate.pose
     error = None if object_pose is None else pose_error(pose, true_pose)
-    # The fingertips stay; the object is where the scan says.
+    contacts, solution = _resolved(hand, mesh, grasp, pose, mass, gravity)
+    n_valid = sum(m.valid for _, m in scan)
+    return PostureResult(pose, error, estimate, len(scan), n_valid, contacts, solution)
+
+
+def _resolved(hand, mesh, grasp, pose, mass, gravity):
+    """The grasp's contacts and force solution with the object at ``pose`` (the fingertips stay)."""
+    from ..contacts import Contacts
+    from ..problem import GraspProblem
+    from ..solvers import solve
+
     measured = mesh.copy()
     measured.apply_transform(pose)
     tips = hand.fingertip_positions(grasp.q)[: len(grasp.contacts.points)]
@@ -492,9 +575,7 @@ def measure_posture(
     weight = mass * np.asarray(gravity, dtype=float)
     problem = GraspProblem(contacts, np.concatenate([weight, np.cross(com, weight)]), hand=hand, q=grasp.q)
     options = {"objective": "max_margin"} if grasp.method == "socp" else {}
-    solution = solve(problem, grasp.method, **options)
-    n_valid = sum(m.valid for _, m in scan)
-    return PostureResult(pose, error, estimate, len(scan), n_valid, contacts, solution)
+    return contacts, solve(problem, grasp.method, **options)
 
 
 def measurements_to_arrays(measurements) -> tuple[np.ndarray, np.ndarray]:

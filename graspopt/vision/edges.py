@@ -1,0 +1,340 @@
+"""Stripe ends: where the cross-laser's light planes leave a face at one of the object's creases.
+
+A stripe on a face runs to the face's border and ends there: beyond a crease the light plane lights
+another face at another depth, lands far behind, or goes into the air. The camera sees where the
+stripe stops, and that end point lies on the crease. A crease point fixes the object's pose across
+the crease (a horizontal top edge: the height), which the face points of a scan may leave free
+(:func:`graspopt.vision.estimate_pose`'s ``edges``).
+
+Simulation
+----------
+For each light plane the whole fan is lit from the actual laser pose, about one ray per image pixel
+(``f`` rays per radian), and imaged from the actual camera pose, as the stripes of
+:func:`graspopt.vision.measure_cross`: a sample is detected where it lies on the object, in the
+image, in the camera's sight and bright enough (``albedo cos(incidence) >= min_contrast``). From
+the crossing, the stripe is followed outward on each side while consecutive samples are detected
+and lie on one surface (no crease between them, no depth jump). Where it stops, the end counts
+when the light plane truly leaves the face at a crease of the mesh there: the next ray misses the
+object or lands across a crease or a depth step, the hand does not block it, and a crease sharper
+than ``crease_deg`` passes within a ray spacing of the last sample. Stripes that run out of the
+fan, into a shadow of the hand, out of the image or out of the camera's sight give nothing.
+
+The end's pixel is the last detected sample's stripe centre moved on by half a sample along the
+stripe (the end lies somewhere within the last pixel's step), with the stripe-detection noise of
+:class:`~graspopt.vision.SensorErrors` (``stripe_px / sqrt(contrast)``, both image axes), and it is
+triangulated on the believed light plane from the believed poses; the actual poses differ from them
+by the devices' calibration error and, on the hand, the sensing fingers' encoder error, drawn as
+:func:`graspopt.vision.measure_with_hand` draws them.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .._validate import as_count, as_real
+from ..errors import GraspError
+from .camera import Camera, as_pose
+from .cross import ray_caster, sensor_frames
+from .sensor_errors import SensorErrors
+
+# Most rays per side of the crossing in each light plane's fan.
+_MAX_FAN_RAYS = 1000
+
+
+def _twisted(T: np.ndarray, twist: np.ndarray) -> np.ndarray:
+    """``T`` moved by the small world-frame twist ``(v, omega)`` (6,) about its own origin."""
+    from scipy.spatial.transform import Rotation
+
+    out = T.copy()
+    out[:3, :3] = Rotation.from_rotvec(twist[3:]).as_matrix() @ T[:3, :3]
+    out[:3, 3] = T[:3, 3] + twist[:3]
+    return out
+
+
+def _first_hits(casters, origins, directions):
+    """First hit over several casters: points (n, 3), distance (n,), caster (n,) (-1: none), face (n,)."""
+    points = np.full(origins.shape, np.nan)
+    distance = np.full(len(origins), np.inf)
+    source = np.full(len(origins), -1)
+    faces = np.full(len(origins), -1)
+    for k, caster in enumerate(casters):
+        p, d, tri = caster.first_hits(origins, directions, faces=True)
+        closer = d < distance
+        points[closer], distance[closer], source[closer], faces[closer] = p[closer], d[closer], k, tri[closer]
+    return points, distance, source, faces
+
+
+def stripe_ends(
+    mesh,
+    laser_pose,
+    camera_pose,
+    camera: Camera | None = None,
+    rng=None,
+    *,
+    errors: SensorErrors | None = None,
+    occluders=None,
+    actual_poses=None,
+    fan_deg: float = 30.0,
+    crease_deg: float = 20.0,
+    min_triangulation_deg: float = 5.0,
+) -> np.ndarray:
+    """The measured end points of the cross's stripes where they leave a face at a crease.
+
+    Parameters
+    ----------
+    mesh : trimesh.Trimesh
+        The object, in the frame of the poses.
+    laser_pose, camera_pose : (4, 4) float
+        The believed laser frame (beam ``+z``, light planes x-z and y-z) and camera frame (OpenCV).
+    camera : Camera, optional
+        Intrinsics; :meth:`Camera.default` when omitted.
+    rng : numpy.random.Generator or int, optional
+    errors : SensorErrors, optional
+        The error model (exact without it): stripe noise, the devices' calibration error (drawn
+        once per call, as in :func:`graspopt.vision.measure_cross`) and dropout.
+    occluders : trimesh.Trimesh, optional
+        Other bodies (the hand's links) that block light and view.
+    actual_poses : ((4, 4), (4, 4)) float, optional
+        The true laser and camera poses before the calibration error (the believed ones when
+        omitted); :func:`stripe_ends_with_hand` passes the poses at the encoders' true angles.
+    fan_deg : float
+        Half-angle of each light plane's fan, degrees, in (0, 60).
+    crease_deg : float
+        Sharpest dihedral angle (degrees) that is not a crease.
+    min_triangulation_deg : float
+        Smallest angle between the camera's line of sight and the light plane at a detected sample.
+
+    Returns
+    -------
+    (k, 3) float
+        End points (0 to 4: each stripe on each side of the crossing), believed frame.
+    """
+    from .aiming import crease_distance
+
+    caster = ray_caster(mesh)
+    T_L, T_C = as_pose(laser_pose, "laser_pose"), as_pose(camera_pose, "camera_pose")
+    camera = Camera.default() if camera is None else camera
+    if not isinstance(camera, Camera):
+        raise GraspError(f"camera must be a graspopt.Camera, got {type(camera).__name__}")
+    errors = SensorErrors.exact() if errors is None else errors
+    if not isinstance(errors, SensorErrors):
+        raise GraspError(f"errors must be a graspopt.vision.SensorErrors, got {type(errors).__name__}")
+    if not (0 < as_real(fan_deg, "fan_deg") < 60):
+        raise GraspError(f"fan_deg must be in (0, 60), got {fan_deg!r}")
+    as_real(crease_deg, "crease_deg", low=0.0, high=180.0)
+    as_real(min_triangulation_deg, "min_triangulation_deg", low=0.0, high=90.0)
+    gen = rng if isinstance(rng, np.random.Generator) else np.random.default_rng(rng)
+    act_L, act_C = (T_L, T_C) if actual_poses is None else (as_pose(p, "actual_poses") for p in actual_poses)
+    if errors.calibration_mm + errors.calibration_deg > 0:
+        sigma = np.array([errors.calibration_mm * 1e-3] * 3 + [math.radians(errors.calibration_deg)] * 3)
+        draw = gen.normal(size=(2, 6)) * sigma
+        act_L, act_C = _twisted(act_L, draw[0]), _twisted(act_C, draw[1])
+    scene = (caster,) if occluders is None else (caster, ray_caster(occluders))
+
+    per_side, dirs, lit, source, normals = _light_fans(scene, act_L, fan_deg, camera)
+    detected, pixels, contrast = _detect(lit, source == 0, normals, dirs, act_C, scene, camera, errors)
+    if min_triangulation_deg > 0:
+        detected &= _triangulation_sines(pixels, T_L, T_C, camera, per_side) >= math.sin(
+            math.radians(min_triangulation_deg)
+        )
+    cos_crease = math.cos(math.radians(crease_deg))
+    ends = []
+    for k in (0, 1):
+        stripe = slice(k * (2 * per_side + 1), (k + 1) * (2 * per_side + 1))
+        for step in (1, -1):
+            found = _follow(
+                lit[stripe], normals[stripe], source[stripe], detected[stripe], per_side, step, cos_crease
+            )
+            if found is None:
+                continue
+            last, spacing = found
+            i = k * (2 * per_side + 1) + last
+            if crease_distance(mesh, lit[i][None], crease_deg)[0] > spacing + 3e-4:
+                continue  # a smooth silhouette or a shadow, not a crease
+            # The end lies within the last sample's step: half a step on along the stripe's image.
+            end = pixels[i] + 0.5 * (pixels[i] - pixels[i - step])
+            noise = errors.stripe_px / math.sqrt(max(contrast[i], 1e-3))
+            ends.append((k, end + noise * gen.normal(size=2)))
+    if not ends:
+        return np.empty((0, 3))
+    which = np.array([k for k, _ in ends])
+    return _triangulate(np.array([p for _, p in ends]), which, T_L, T_C, camera)
+
+
+def _light_fans(scene, T_L, fan_deg, camera):
+    """Both light planes' fans from the laser pose ``T_L``, about one ray per pixel (``f`` per radian).
+
+    Returns the rays per side of the crossing ``p``, the ray directions ``(2 (2 p + 1), 3)`` (stripe x,
+    then stripe y, each from ``-fan`` to ``+fan``), their first hits, which body each hit (0: the
+    object, -1: none) and the object's outward face normals there (NaN elsewhere).
+    """
+    half_tan = math.tan(math.radians(fan_deg))
+    per_side = int(min(math.ceil(half_tan * max(camera.fx, camera.fy)), _MAX_FAN_RAYS))
+    t = np.linspace(-half_tan, half_tan, 2 * per_side + 1)[:, None]
+    ex, ey, ez = T_L[:3, :3].T
+    dirs = np.concatenate([ez + t * ex, ez + t * ey])
+    dirs /= np.linalg.norm(dirs, axis=1, keepdims=True)
+    lit, _, source, faces = _first_hits(scene, np.broadcast_to(T_L[:3, 3], dirs.shape).copy(), dirs)
+    normals = np.full(dirs.shape, np.nan)
+    normals[source == 0] = scene[0].face_normals[faces[source == 0]]
+    return per_side, dirs, lit, source, normals
+
+
+def _detect(lit, on_object, normals, dirs, act_C, scene, camera, errors):
+    """Which lit samples the camera detects; their actual pixels (n, 2) and their contrast (n,)."""
+    contrast = errors.albedo * np.abs(np.einsum("ij,ij->i", dirs, np.nan_to_num(normals)))
+    detected = on_object & (contrast >= errors.min_contrast)
+    sight = lit - act_C[:3, 3]
+    with np.errstate(invalid="ignore"):
+        pixels, depth = camera.project(np.nan_to_num(sight) @ act_C[:3, :3])
+        detected &= camera.in_image(pixels) & (depth > 0)
+    idx = np.flatnonzero(detected)
+    dist = np.linalg.norm(sight[idx], axis=1)
+    _, first, _, _ = _first_hits(
+        scene, np.broadcast_to(act_C[:3, 3], (len(idx), 3)).copy(), sight[idx] / dist[:, None]
+    )
+    detected[idx] = first >= dist - (1e-6 + 1e-5 * dist)
+    return detected, pixels, contrast
+
+
+def _triangulation_sines(pixels, T_L, T_C, camera, per_side):
+    """Sine (n,) of the angle between each pixel's believed line of sight and its light plane."""
+    d = camera.back_project(np.nan_to_num(pixels)) @ T_C[:3, :3].T
+    n_plane = np.repeat([T_L[:3, 1], T_L[:3, 0]], 2 * per_side + 1, axis=0)
+    return np.abs(np.einsum("ij,ij->i", d, n_plane)) / np.linalg.norm(d, axis=1)
+
+
+def _follow(points, normals, source, detected, centre, step, cos_crease):
+    """Follow one stripe from its crossing ``centre`` by ``step`` (+1 or -1) over detected samples
+    on one surface: consecutive samples on the object with no crease between them and no depth jump
+    (a spacing over three times the one before).
+
+    Returns ``(last, spacing)``, the last sample before a break where the light truly leaves the
+    surface (the next ray misses the object, or meets it across a crease or a depth step, and the
+    hand does not block it), and the distance between the last two samples; None otherwise (the
+    crossing undetected, the stripe running out of the fan or into a shadow or out of sight).
+    """
+    walk = np.arange(centre, len(points) if step > 0 else -1, step)
+    if not detected[centre] or len(walk) < 3:
+        return None
+    previous, following = walk[:-1], walk[1:]
+    on_object = source[following] == 0
+    spacing = np.full(len(following), np.inf)
+    spacing[on_object] = np.linalg.norm(points[following[on_object]] - points[previous[on_object]], axis=1)
+    smooth = np.einsum("ij,ij->i", np.nan_to_num(normals[following]), normals[previous]) >= cos_crease
+    steady = spacing <= 3.0 * np.concatenate([spacing[:1], spacing[:-1]]) + 1e-9
+    same = on_object & smooth & steady
+    stop = np.flatnonzero(~same | ~detected[following])
+    if not len(stop) or same[stop[0]]:
+        return None  # out of the fan, or the surface goes on unseen
+    k = stop[0]
+    if k == 0 or source[following[k]] > 0:
+        return None  # no stripe to speak of, or a shadow of the hand
+    return int(previous[k]), float(spacing[k - 1])
+
+
+def _triangulate(pixels, which, T_L, T_C, camera):
+    """Points (k, 3) where the believed lines of sight through ``pixels`` (k, 2) meet the believed light
+    planes (stripe ``which`` 0: the x-z plane, normal ``y_L``; 1: the y-z plane, normal ``x_L``)."""
+    d = camera.back_project(pixels) @ T_C[:3, :3].T
+    n_plane = np.where((which == 0)[:, None], T_L[:3, 1], T_L[:3, 0])
+    scale = (n_plane @ (T_L[:3, 3] - T_C[:3, 3])) / np.einsum("ij,ij->i", d, n_plane)
+    return T_C[:3, 3] + scale[:, None] * d
+
+
+def stripe_ends_with_hand(
+    hand,
+    q,
+    mesh,
+    camera: Camera | None = None,
+    rng=None,
+    *,
+    errors: SensorErrors | None = None,
+    self_occlusion: bool = True,
+    **options,
+) -> np.ndarray:
+    """:func:`stripe_ends` with the sensor poses from the hand's forward kinematics.
+
+    As :func:`graspopt.vision.measure_with_hand`: the believed poses are those at ``q``, the actual
+    ones at ``q`` plus the encoder error of the four sensing-finger joints (``errors.encoder_deg``,
+    drawn per call), and the hand's links at ``q`` block light and view.
+
+    Parameters
+    ----------
+    hand : graspopt.Hand
+    q : (nq,) float
+    mesh : trimesh.Trimesh
+        The object in the hand frame.
+    camera, rng, **options
+        As in :func:`stripe_ends`.
+    errors : SensorErrors, optional
+        :class:`SensorErrors`'s defaults when omitted.
+    self_occlusion : bool
+
+    Returns
+    -------
+    (k, 3) float
+        End points in the hand frame.
+    """
+    from .occlusion import hand_occluders
+
+    laser_frame, camera_frame = sensor_frames(hand)
+    errors = SensorErrors() if errors is None else errors
+    gen = rng if isinstance(rng, np.random.Generator) else np.random.default_rng(rng)
+    q = hand.check_q(q)
+    believed = hand.frame_pose(q, laser_frame), hand.frame_pose(q, camera_frame)
+    actual = believed
+    if errors.encoder_deg > 0:
+        dofs = np.concatenate([hand.finger_dofs("laser")[:2], hand.finger_dofs("eye")[:2]])
+        q_actual = q.copy()
+        q_actual[dofs] += math.radians(errors.encoder_deg) * gen.normal(size=len(dofs))
+        actual = hand.frame_pose(q_actual, laser_frame), hand.frame_pose(q_actual, camera_frame)
+    return stripe_ends(
+        mesh,
+        *believed,
+        camera=camera,
+        rng=gen,
+        errors=errors,
+        occluders=hand_occluders(hand, q) if self_occlusion else None,
+        actual_poses=actual,
+        **options,
+    )
+
+
+def crease_segments(mesh, crease_deg: float = 20.0) -> np.ndarray:
+    """The mesh's creases: edges (m, 2, 3) between faces whose normals differ by more than ``crease_deg``."""
+    as_real(crease_deg, "crease_deg", low=0.0, high=180.0)
+    sharp = np.asarray(mesh.face_adjacency_angles) > math.radians(crease_deg)
+    return np.asarray(mesh.vertices)[np.asarray(mesh.face_adjacency_edges)[sharp]]
+
+
+def nearest_on_segments(points, segments, chunk: int = 256) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Closest points on a set of segments.
+
+    Parameters
+    ----------
+    points : (n, 3) float
+    segments : (m >= 1, 2, 3) float
+
+    Returns
+    -------
+    closest : (n, 3) float
+    distance : (n,) float
+    index : (n,) int
+        The segment of each closest point.
+    """
+    points = np.asarray(points, dtype=float)
+    a, ab = segments[:, 0], segments[:, 1] - segments[:, 0]
+    length2 = np.maximum(np.einsum("ij,ij->i", ab, ab), 1e-300)
+    index = np.empty(len(points), dtype=int)
+    as_count(chunk, "chunk", low=1)
+    for start in range(0, len(points), chunk):
+        p = points[start : start + chunk, None, :]
+        s = np.clip(np.einsum("kmj,mj->km", p - a, ab) / length2, 0.0, 1.0)
+        gap = p - (a + s[..., None] * ab)
+        index[start : start + chunk] = np.argmin(np.einsum("kmj,kmj->km", gap, gap), axis=1)
+    s = np.clip(np.einsum("ij,ij->i", points - a[index], ab[index]) / length2[index], 0.0, 1.0)
+    closest = a[index] + s[:, None] * ab[index]
+    return closest, np.linalg.norm(points - closest, axis=1), index
