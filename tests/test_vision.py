@@ -950,3 +950,74 @@ def test_placed_copy_shares_its_originals_scene_and_creases():
     np.testing.assert_allclose(crease_distance(placed, points), crease_distance(plain, points), atol=1e-12)
     placed.vertices[0] += 1e-3
     assert rigid_original(placed) is None
+
+
+# ------------------------------------------------------------------- stripe ends on creases
+
+
+def _vertical_face_samples(held, n=2000):
+    """Points (n', 3) and inward normals on a held box's vertical faces only (nothing fixes its height)."""
+    points, faces = trimesh.sample.sample_surface(held, n, seed=0)
+    side = np.abs(held.face_normals[faces, 2]) < 0.1
+    return points[side], -held.face_normals[faces[side]]
+
+
+def test_edge_points_fix_the_height_that_the_side_faces_leave_free():
+    """A known answer: the box moved up 4 mm (and 0.4 mm, -0.3 mm, 2 deg about z). Its side faces fix
+    all but the height, which ICP keeps at the start; points on its top edges recover it exactly."""
+    from graspopt.vision.edges import crease_segments
+
+    box = load_object("box")
+    true_pose = trimesh.transformations.rotation_matrix(np.radians(2.0), [0, 0, 1])
+    true_pose[:3, 3] = [0.4e-3, -0.3e-3, 4e-3]
+    held = box.copy().apply_transform(true_pose)
+    points, normals = _vertical_face_samples(held)
+    sides = estimate_pose(box, points, normals)
+    assert sides.rank == 5 and sides.n_edges == 0
+    np.testing.assert_allclose(np.abs(sides.free_directions), [[0, 0, 0, 0, 0, 1]], atol=1e-6)
+    assert abs(sides.pose[2, 3]) < 1e-8  # the height stays at the start's
+    np.testing.assert_allclose(sides.pose[:2, 3], true_pose[:2, 3], atol=1e-9)
+
+    segments = crease_segments(held)
+    top = segments[np.all(segments[:, :, 2] > held.bounds[1, 2] - 1e-9, axis=1)]
+    assert len(top) == 4  # the top face's four edges (its diagonal is no crease)
+    s = np.random.default_rng(1).uniform(size=(3, len(top)))
+    edges = (top[:, 0] + s[..., None] * (top[:, 1] - top[:, 0])).reshape(-1, 3)
+    both = estimate_pose(box, points, normals, edges=edges)
+    assert both.rank == 6 and both.n_edges == len(edges) and both.converged
+    t_err, r_err = pose_error(both.pose, true_pose)
+    assert t_err < 1e-9 and r_err < 1e-9
+    # Bad edge points are the caller's error, and a mesh without creases has nothing to match them to.
+    with pytest.raises(GraspError, match="edges"):
+        estimate_pose(box, points, normals, edges=np.zeros((2, 2)))
+    sphere = trimesh.creation.icosphere(subdivisions=3, radius=0.03)
+    with pytest.raises(GraspError, match="no crease"):
+        estimate_pose(sphere, sphere.vertices[:10], edges=sphere.vertices[:2])
+
+
+def test_stripe_ends_lie_on_the_creases_where_the_stripes_leave_the_face():
+    """A rig facing a box's side: the vertical stripe ends at the top and bottom edges, the horizontal
+    one at the side edges; exact sensing puts each end within a sample's spacing (about 0.1 mm here)
+    of its crease, the default error model within 0.3 mm RMS (the calibration error dominates, as in
+    the range of a cross measurement from this rig: 0.09 mm). A fan too short to reach the edges, and a
+    sphere's smooth silhouette, give no end."""
+    from graspopt.vision import stripe_ends
+    from graspopt.vision.edges import crease_segments, nearest_on_segments
+
+    box = load_object("box")
+    laser, cam = rig_poses([0.03, 0.005, 0.004], [-1.0, 0.0, 0.0], 0.06, 0.05)
+    exact = stripe_ends(box, laser, cam)
+    assert len(exact) == 4
+    closest, distance, _ = nearest_on_segments(exact, crease_segments(box))
+    assert distance.max() < 1.2e-4
+    # One end on each of the face's four edges: z = -0.02, 0.02 and y = -0.025, 0.025.
+    np.testing.assert_allclose(sorted(closest[:, 2])[::3], [-0.02, 0.02], atol=1e-9)
+    np.testing.assert_allclose(sorted(closest[:, 1])[::3], [-0.025, 0.025], atol=1e-9)
+    noisy = np.vstack([stripe_ends(box, laser, cam, rng=seed, errors=SensorErrors()) for seed in range(10)])
+    assert len(noisy) == 40
+    distance = nearest_on_segments(noisy, crease_segments(box))[1]
+    assert np.sqrt(np.mean(distance**2)) < 3e-4
+    assert len(stripe_ends(box, laser, cam, fan_deg=5.0)) == 0
+    sphere = trimesh.creation.icosphere(subdivisions=4, radius=0.03)
+    laser, cam = rig_poses([0.03, 0.0, 0.0], [-1.0, 0.0, 0.0], 0.06, 0.05)
+    assert len(stripe_ends(sphere, laser, cam)) == 0

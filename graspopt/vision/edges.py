@@ -134,29 +134,35 @@ def stripe_ends(
     scene = (caster,) if occluders is None else (caster, ray_caster(occluders))
 
     per_side, dirs, lit, source, normals = _light_fans(scene, act_L, fan_deg, camera)
-    detected, pixels, contrast = _detect(lit, source == 0, normals, dirs, act_C, scene, camera, errors)
+    n, cos_crease = 2 * per_side + 1, math.cos(math.radians(crease_deg))
+    walks = []  # (stripe, step, its samples from the crossing to the last before the break, spacing)
+    for k in (0, 1):
+        stripe = slice(k * n, (k + 1) * n)
+        for step in (1, -1):
+            found = _follow(lit[stripe], normals[stripe], source[stripe], per_side, step, cos_crease)
+            if found is not None:
+                walks.append((k, step, k * n + np.arange(per_side, found[0] + step, step), found[1]))
+    if not walks:
+        return np.empty((0, 3))
+    # Only the walked samples need imaging: each must be detected for its stripe to reach the break.
+    imaged = np.zeros(len(dirs), dtype=bool)
+    imaged[np.concatenate([samples for _, _, samples, _ in walks])] = True
+    detected, pixels, contrast = _detect(lit, imaged, normals, dirs, act_C, scene, camera, errors)
     if min_triangulation_deg > 0:
         detected &= _triangulation_sines(pixels, T_L, T_C, camera, per_side) >= math.sin(
             math.radians(min_triangulation_deg)
         )
-    cos_crease = math.cos(math.radians(crease_deg))
     ends = []
-    for k in (0, 1):
-        stripe = slice(k * (2 * per_side + 1), (k + 1) * (2 * per_side + 1))
-        for step in (1, -1):
-            found = _follow(
-                lit[stripe], normals[stripe], source[stripe], detected[stripe], per_side, step, cos_crease
-            )
-            if found is None:
-                continue
-            last, spacing = found
-            i = k * (2 * per_side + 1) + last
-            if crease_distance(mesh, lit[i][None], crease_deg)[0] > spacing + 3e-4:
-                continue  # a smooth silhouette or a shadow, not a crease
-            # The end lies within the last sample's step: half a step on along the stripe's image.
-            end = pixels[i] + 0.5 * (pixels[i] - pixels[i - step])
-            noise = errors.stripe_px / math.sqrt(max(contrast[i], 1e-3))
-            ends.append((k, end + noise * gen.normal(size=2)))
+    for k, step, samples, spacing in walks:
+        i = samples[-1]
+        if not detected[samples].all():
+            continue  # the stripe goes on unseen (a shadow, out of the image or out of sight)
+        if crease_distance(mesh, lit[i][None], crease_deg)[0] > spacing + 3e-4:
+            continue  # a smooth silhouette, not a crease
+        # The end lies within the last sample's step: half a step on along the stripe's image.
+        end = pixels[i] + 0.5 * (pixels[i] - pixels[i - step])
+        noise = errors.stripe_px / math.sqrt(max(contrast[i], 1e-3))
+        ends.append((k, end + noise * gen.normal(size=2)))
     if not ends:
         return np.empty((0, 3))
     which = np.array([k for k, _ in ends])
@@ -182,10 +188,11 @@ def _light_fans(scene, T_L, fan_deg, camera):
     return per_side, dirs, lit, source, normals
 
 
-def _detect(lit, on_object, normals, dirs, act_C, scene, camera, errors):
-    """Which lit samples the camera detects; their actual pixels (n, 2) and their contrast (n,)."""
+def _detect(lit, imaged, normals, dirs, act_C, scene, camera, errors):
+    """Which of the ``imaged`` lit samples (object points) the camera detects; the actual pixels (n, 2)
+    and the contrast (n,) of every sample."""
     contrast = errors.albedo * np.abs(np.einsum("ij,ij->i", dirs, np.nan_to_num(normals)))
-    detected = on_object & (contrast >= errors.min_contrast)
+    detected = imaged & (contrast >= errors.min_contrast)
     sight = lit - act_C[:3, 3]
     with np.errstate(invalid="ignore"):
         pixels, depth = camera.project(np.nan_to_num(sight) @ act_C[:3, :3])
@@ -206,18 +213,18 @@ def _triangulation_sines(pixels, T_L, T_C, camera, per_side):
     return np.abs(np.einsum("ij,ij->i", d, n_plane)) / np.linalg.norm(d, axis=1)
 
 
-def _follow(points, normals, source, detected, centre, step, cos_crease):
-    """Follow one stripe from its crossing ``centre`` by ``step`` (+1 or -1) over detected samples
-    on one surface: consecutive samples on the object with no crease between them and no depth jump
-    (a spacing over three times the one before).
+def _follow(points, normals, source, centre, step, cos_crease):
+    """Follow one stripe's light from its crossing ``centre`` by ``step`` (+1 or -1) over one surface:
+    consecutive samples on the object with no crease between them and no depth jump (a spacing over
+    three times the one before).
 
     Returns ``(last, spacing)``, the last sample before a break where the light truly leaves the
     surface (the next ray misses the object, or meets it across a crease or a depth step, and the
     hand does not block it), and the distance between the last two samples; None otherwise (the
-    crossing undetected, the stripe running out of the fan or into a shadow or out of sight).
+    stripe running out of the fan or into a shadow of the hand, or breaking at the crossing).
     """
     walk = np.arange(centre, len(points) if step > 0 else -1, step)
-    if not detected[centre] or len(walk) < 3:
+    if source[centre] != 0 or len(walk) < 3:
         return None
     previous, following = walk[:-1], walk[1:]
     on_object = source[following] == 0
@@ -226,9 +233,9 @@ def _follow(points, normals, source, detected, centre, step, cos_crease):
     smooth = np.einsum("ij,ij->i", np.nan_to_num(normals[following]), normals[previous]) >= cos_crease
     steady = spacing <= 3.0 * np.concatenate([spacing[:1], spacing[:-1]]) + 1e-9
     same = on_object & smooth & steady
-    stop = np.flatnonzero(~same | ~detected[following])
-    if not len(stop) or same[stop[0]]:
-        return None  # out of the fan, or the surface goes on unseen
+    stop = np.flatnonzero(~same)
+    if not len(stop):
+        return None  # out of the fan
     k = stop[0]
     if k == 0 or source[following[k]] > 0:
         return None  # no stripe to speak of, or a shadow of the hand
