@@ -827,8 +827,11 @@ def test_measure_posture_after_a_mujoco_hold(paper_hand, name):
         faces_only = graspopt.measure_posture(
             paper_hand, mesh, grasp, settled, errors=SensorErrors.exact(), edges=False
         )
+        free = faces_only.estimate.free_directions
         assert faces_only.estimate.rank == 5 and faces_only.estimate.n_edges == 0
-        np.testing.assert_allclose(np.abs(faces_only.estimate.free_directions), [[0, 0, 0, 0, 0, 1]], atol=1e-3)
+        np.testing.assert_allclose(np.abs(free), [[0, 0, 0, 0, 0, 1]], atol=1e-3)
+        assert "translation along z unobserved" in faces_only.summary()
+        assert "stripe ends on its edges" in exact.summary()
     assert exact.estimate.rank == 6
     offset = exact.pose[:3, 3] - settled[:3, 3]
     assert np.linalg.norm(offset) < 1e-4 and np.degrees(exact.error[1]) < 0.1
@@ -1021,3 +1024,7 @@ def test_stripe_ends_lie_on_the_creases_where_the_stripes_leave_the_face():
     sphere = trimesh.creation.icosphere(subdivisions=4, radius=0.03)
     laser, cam = rig_poses([0.03, 0.0, 0.0], [-1.0, 0.0, 0.0], 0.06, 0.05)
     assert len(stripe_ends(sphere, laser, cam)) == 0
+    with pytest.raises(GraspError, match="fan_deg"):
+        stripe_ends(box, laser, cam, fan_deg=70.0)
+    with pytest.raises(GraspError, match="errors"):
+        stripe_ends(box, laser, cam, errors=0.2)

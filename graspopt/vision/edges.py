@@ -115,19 +115,10 @@ def stripe_ends(
 
     caster = ray_caster(mesh)
     T_L, T_C = as_pose(laser_pose, "laser_pose"), as_pose(camera_pose, "camera_pose")
-    camera = Camera.default() if camera is None else camera
-    if not isinstance(camera, Camera):
-        raise GraspError(f"camera must be a graspopt.Camera, got {type(camera).__name__}")
-    errors = SensorErrors.exact() if errors is None else errors
-    if not isinstance(errors, SensorErrors):
-        raise GraspError(f"errors must be a graspopt.vision.SensorErrors, got {type(errors).__name__}")
-    if not (0 < as_real(fan_deg, "fan_deg") < 60):
-        raise GraspError(f"fan_deg must be in (0, 60), got {fan_deg!r}")
-    as_real(crease_deg, "crease_deg", low=0.0, high=180.0)
-    as_real(min_triangulation_deg, "min_triangulation_deg", low=0.0, high=90.0)
+    camera, errors = _checked_options(camera, errors, fan_deg, crease_deg, min_triangulation_deg)
     gen = rng if isinstance(rng, np.random.Generator) else np.random.default_rng(rng)
     act_L, act_C = (T_L, T_C) if actual_poses is None else (as_pose(p, "actual_poses") for p in actual_poses)
-    if errors.calibration_mm + errors.calibration_deg > 0:
+    if errors.calibration_mm + errors.calibration_deg > 0:  # one draw per exposure, laser then camera
         sigma = np.array([errors.calibration_mm * 1e-3] * 3 + [math.radians(errors.calibration_deg)] * 3)
         draw = gen.normal(size=(2, 6)) * sigma
         act_L, act_C = _twisted(act_L, draw[0]), _twisted(act_C, draw[1])
@@ -167,6 +158,21 @@ def stripe_ends(
         return np.empty((0, 3))
     which = np.array([k for k, _ in ends])
     return _triangulate(np.array([p for _, p in ends]), which, T_L, T_C, camera)
+
+
+def _checked_options(camera, errors, fan_deg, crease_deg, min_triangulation_deg):
+    """:func:`stripe_ends`'s camera and error model (defaults filled in), its angles checked."""
+    camera = Camera.default() if camera is None else camera
+    if not isinstance(camera, Camera):
+        raise GraspError(f"camera must be a graspopt.Camera, got {type(camera).__name__}")
+    errors = SensorErrors.exact() if errors is None else errors
+    if not isinstance(errors, SensorErrors):
+        raise GraspError(f"errors must be a graspopt.vision.SensorErrors, got {type(errors).__name__}")
+    if not (0 < as_real(fan_deg, "fan_deg") < 60):
+        raise GraspError(f"fan_deg must be in (0, 60), got {fan_deg!r}")
+    as_real(crease_deg, "crease_deg", low=0.0, high=180.0)
+    as_real(min_triangulation_deg, "min_triangulation_deg", low=0.0, high=90.0)
+    return camera, errors
 
 
 def _light_fans(scene, T_L, fan_deg, camera):

@@ -24,7 +24,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .._validate import as_count, as_float_array, as_hand, as_real, as_vector, unit_rows
+from .._validate import as_count, as_flag, as_float_array, as_hand, as_real, as_vector, unit_rows
 from ..errors import GraspError
 from ..objects import check_mesh
 from .camera import Camera, as_pose, look_at
@@ -134,6 +134,7 @@ def estimate_pose(
     """
     check_mesh(mesh)
     p, nrm, e = _checked_points(points, normals, edges)
+    crease_deg = as_real(crease_deg, "crease_deg", low=0.0, high=180.0)
     segments = crease_segments(mesh, crease_deg) if len(e) else None
     if len(e) and not len(segments):
         raise GraspError(f"edges given, but the mesh has no crease sharper than {crease_deg} deg")
@@ -437,6 +438,8 @@ class PostureResult:
     def summary(self) -> str:
         """One line: the points used, the posture error, and whether the grasp still holds."""
         text = f"posture from {self.estimate.n_used} of {self.n_valid} measured points"
+        if self.estimate.n_edges:
+            text += f" and {self.estimate.n_edges} stripe ends on its edges"
         if self.error is not None:
             t_mm, r_deg = self.error[0] * 1e3, np.degrees(self.error[1])
             text += f": off the true pose by {t_mm:.2f} mm, {r_deg:.2f} deg"
@@ -524,6 +527,7 @@ def measure_posture(
     """
     as_hand(hand)
     check_mesh(mesh)
+    edges = as_flag(edges, "edges")
     mass = as_real(mass, "mass", low=0.0, low_open=True)
     gravity = as_vector(gravity, "gravity", 3)
     planned = as_pose(getattr(grasp, "object_pose", None), "grasp.object_pose")
