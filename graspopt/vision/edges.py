@@ -338,11 +338,11 @@ def nearest_on_segments(points, segments, chunk: int = 256) -> tuple[np.ndarray,
     index : (n,) int
         The segment of each closest point.
     """
+    chunk = as_count(chunk, "chunk", low=1)
     points = np.asarray(points, dtype=float)
     a, ab = segments[:, 0], segments[:, 1] - segments[:, 0]
     length2 = np.maximum(np.einsum("ij,ij->i", ab, ab), 1e-300)
     index = np.empty(len(points), dtype=int)
-    as_count(chunk, "chunk", low=1)
     for start in range(0, len(points), chunk):
         p = points[start : start + chunk, None, :]
         s = np.clip(np.einsum("kmj,mj->km", p - a, ab) / length2, 0.0, 1.0)
