@@ -822,16 +822,21 @@ def test_measure_posture_after_a_mujoco_hold(paper_hand, name):
     if name == "box":
         # The laser's beam passes through its bending joint, below the box's top face, and the
         # palm-side face faces away from both sensors: no face fixes the height. The stripes' ends
-        # on the top and bottom edges do; without them the height is free.
-        assert exact.estimate.n_edges >= 20
-        faces_only = graspopt.measure_posture(
-            paper_hand, mesh, grasp, settled, errors=SensorErrors.exact(), edges=False
+        # on the top and bottom edges do: the box lifted 1.5 mm in the grasp is found there, while
+        # the faces alone leave it at the plan's height.
+        assert exact.estimate.n_edges >= 20 and "stripe ends on its edges" in exact.summary()
+        lifted = settled.copy()
+        lifted[2, 3] += 1.5e-3
+        found, faces_only = (
+            graspopt.measure_posture(paper_hand, mesh, grasp, lifted, errors=SensorErrors.exact(), edges=e)
+            for e in (True, False)
         )
+        assert found.estimate.rank == 6 and found.error[0] < 1e-4
         free = faces_only.estimate.free_directions
         assert faces_only.estimate.rank == 5 and faces_only.estimate.n_edges == 0
         np.testing.assert_allclose(np.abs(free), [[0, 0, 0, 0, 0, 1]], atol=1e-3)
         assert "translation along z unobserved" in faces_only.summary()
-        assert "stripe ends on its edges" in exact.summary()
+        assert abs(faces_only.pose[2, 3] - grasp.object_pose[2, 3]) < 1e-5 < 1e-3 < faces_only.error[0]
     assert exact.estimate.rank == 6
     offset = exact.pose[:3, 3] - settled[:3, 3]
     assert np.linalg.norm(offset) < 1e-4 and np.degrees(exact.error[1]) < 0.1
