@@ -22,19 +22,6 @@ import weakref
 import numpy as np
 
 
-def _cross(a, b):
-    """``a x b`` along the last axis, broadcast (numpy's ``cross`` costs tens of microseconds a call
-    in its set-up, for arrays of a few rows)."""
-    return np.stack(
-        [
-            a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1],
-            a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2],
-            a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0],
-        ],
-        axis=-1,
-    )
-
-
 def _rotations(axis, angles):
     """Rotations ``(s, 3, 3)`` by ``angles (s,)`` about the unit ``axis (3,)`` (Rodrigues)."""
     K = np.array([[0.0, -axis[2], axis[1]], [axis[2], 0.0, -axis[0]], [-axis[1], axis[0], 0.0]])
@@ -57,6 +44,13 @@ class SensorChain:
         self.axes = J[3:].T.copy()  # (k, 3) omega_j
         # v_j = omega_j x (o - c_j): the point of the axis nearest the frame's origin is o + omega_j x v_j.
         self.points = self.T_ref[:3, 3] + np.cross(self.axes, J[:3].T)
+        # For axis_residuals: v @ K^T is omega x v, v @ (K^2)^T is omega x (omega x v); a point row is
+        # rotated about c_j (rows 1, 3, 5, ...: o and its derivatives are offset, only o by c_j).
+        skews = np.array([[[0.0, -w[2], w[1]], [w[2], 0.0, -w[0]], [-w[1], w[0], 0.0]] for w in self.axes])
+        self._skew_t = skews.transpose(0, 2, 1).copy()
+        self._skew2_t = (skews @ skews).transpose(0, 2, 1).copy()
+        self._offsets = np.zeros((len(self.dofs), 2 + 2 * len(self.dofs), 3))
+        self._offsets[:, 1] = self.points
 
     def poses(self, theta):
         """Rotations ``(s, 3, 3)`` and origins ``(s, 3)`` of the frame at joint values ``theta (s, k)``,
@@ -77,18 +71,44 @@ class SensorChain:
     def axis_residuals(self, theta, target):
         """The part ``e (s, 3)`` of ``d = target - o`` off the frame's ``+z`` axis, its derivative
         ``(s, 3, k)`` in the joints, and ``z . d (s,)`` (the target in front when positive); the
-        module docstring of :mod:`graspopt.vision.aiming` has the formulas."""
-        R, o, axes, points = self.poses(theta)
-        z = R[:, :, 2]
+        module docstring of :mod:`graspopt.vision.aiming` has the formulas.
+
+        The frame's axis and origin and their derivatives are carried through the joints from the
+        last to the first as rows of one array, each joint rotating the rows it moves at once
+        (:meth:`poses` is the same product, as matrices): the derivatives of ``z`` and ``o`` in
+        joint ``j`` are ``omega_j x z`` and ``omega_j x (o - c_j)`` taken at joint ``j`` and then
+        moved by the joints before it.
+        """
+        theta = np.atleast_2d(theta)
+        k = len(self.dofs)
+        delta = theta - self.theta_ref
+        sin, cos = np.sin(delta), np.cos(delta)
+        # Rows: z, o, then (dz_j, do_j) for the joints already applied, the last joint first.
+        rows = np.empty((len(theta), 2 + 2 * k, 3))
+        rows[:, 0], rows[:, 1] = self.T_ref[:3, 2], self.T_ref[:3, 3]
+        for j in range(k - 1, -1, -1):
+            m = 2 + 2 * (k - 1 - j)
+            offset = self._offsets[j][:m]
+            moved = rows[:, :m] - offset
+            moved = (
+                moved
+                + sin[:, j, None, None] * (moved @ self._skew_t[j])
+                + (1.0 - cos[:, j, None, None]) * (moved @ self._skew2_t[j])
+            )
+            rows[:, :m] = moved + offset
+            rows[:, m : m + 2] = moved[:, :2] @ self._skew_t[j]  # omega_j x z, omega_j x (o - c_j)
+        z, o = rows[:, 0], rows[:, 1]
+        dz, do = rows[:, 2::2][:, ::-1], rows[:, 3::2][:, ::-1]  # (s, k, 3), the first joint first
         d = target - o
-        along = np.einsum("si,si->s", z, d)
+        along = (z * d).sum(axis=1)
         e = d - z * along[:, None]
-        do = _cross(axes, o[:, None] - points)  # (s, k, 3): omega_j x (o - c_j)
-        dz = _cross(axes, z[:, None])  # (s, k, 3): omega_j x z
         # -(I - z z^T) do_j - dz_j (z . d) - z (d . dz_j), as (s, 3, k)
-        P_do = do - np.einsum("si,ski->sk", z, do)[:, :, None] * z[:, None]
-        de = -P_do - dz * along[:, None, None] - z[:, None] * np.einsum("si,ski->sk", d, dz)[:, :, None]
-        return e, np.transpose(de, (0, 2, 1)), along
+        de = (
+            -do
+            + ((do * z[:, None]).sum(axis=2) - (dz * d[:, None]).sum(axis=2))[:, :, None] * z[:, None]
+            - dz * along[:, None, None]
+        )
+        return e, de.transpose(0, 2, 1), along
 
 
 _CHAINS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
