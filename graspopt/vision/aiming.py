@@ -97,50 +97,64 @@ def point_finger(hand, q0, finger: str, target, n_starts: int = 4, tol: float = 
             rows = [_axis_residual(hand, with_joints(t), spec.tip_frame, dofs, target) for t in theta]
             return tuple(np.array([row[i] for row in rows]) for i in range(3))
 
-    starts = np.array(
-        [
-            np.clip(q[dofs], lo, hi),
-            *_grid_starts(hand, q, spec.tip_frame, dofs, lo, hi, target, n_starts),
-        ]
-    )
-    x, miss = _solve_pointing(residuals, np.clip(starts, lo, hi), lo_solve, hi_solve, tol)
+    starts = np.vstack([q[dofs], _grid_starts(hand, q, spec.tip_frame, dofs, target, n_starts)])
+    x, miss, along = _solve_pointing(residuals, np.clip(starts, lo, hi), lo_solve, hi_solve, tol)
     thetas = np.where(full_turn, lo + np.mod(x - lo, 2 * np.pi), x)
-    in_front = residuals(thetas)[2] > 0
-    solutions, best = [], np.inf
-    for theta, distance, front in zip(thetas, miss, in_front, strict=True):
-        if front:
-            best = min(best, distance)
-        if distance <= tol and front and not any(_same_angles(theta, s[dofs], full_turn) for s in solutions):
-            solutions.append(with_joints(theta))
-    return solutions, best
+    # z . d again where a ring angle was wrapped by a turn (elsewhere the wrap only rounds it).
+    wrapped = np.flatnonzero((np.abs(thetas - x) > 1.0).any(axis=1))
+    if len(wrapped):
+        along[wrapped] = residuals(thetas[wrapped])[2]
+    in_front = along > 0
+    best = miss[in_front].min(initial=np.inf)
+    kept = []
+    for i in np.flatnonzero((miss <= tol) & in_front):
+        if not kept or not _same_angles(thetas[i], thetas[kept], full_turn):
+            kept.append(i)
+    return [with_joints(theta) for theta in thetas[kept]], best
 
 
 def _solve_pointing(residuals, theta, lo, hi, tol, iterations: int = 40):
     """Levenberg-Marquardt on ``e(theta) = 0`` from each start ``theta (s, k)`` at once, within the
     bounds ``lo, hi (k,)`` (damping ``||e||^2``, as in the IK); ``residuals`` gives ``e (s, 3)``, its
-    derivative ``(s, 3, k)`` and ``z . d (s,)``. Returns the joint values ``(s, k)`` and the misses
-    ``||e|| (s,)``; a start stops when within ``0.1 tol`` or when its step neither moves it nor helps."""
+    derivative ``(s, 3, k)`` and ``z . d (s,)``. Returns the joint values ``(s, k)``, the misses
+    ``||e|| (s,)`` and ``z . d (s,)`` there; a start stops when within ``0.1 tol`` or when its step
+    neither moves it nor helps."""
     theta = np.array(theta, dtype=float)
-    e, de, _ = residuals(theta)
+    e, de, along = residuals(theta)
+    squared = (e * e).sum(axis=1)
     active = np.ones(len(theta), dtype=bool)
     eye = np.eye(theta.shape[1])
     for _ in range(iterations):
-        squared = np.einsum("si,si->s", e, e)
         active &= squared > (0.1 * tol) ** 2
-        if not active.any():
-            break
         idx = np.flatnonzero(active)
-        A = np.einsum("sik,sil->skl", de[idx], de[idx]) + (squared[idx] + 1e-12)[:, None, None] * eye
-        b = np.einsum("sik,si->sk", de[idx], e[idx])
-        trial = np.clip(theta[idx] - np.linalg.solve(A, b[..., None])[..., 0], lo, hi)
-        e_trial, de_trial, _ = residuals(trial)
-        stuck = (np.einsum("si,si->s", e_trial, e_trial) >= squared[idx]) & (
-            np.abs(trial - theta[idx]).max(axis=1) < 1e-12
-        )
+        if not len(idx):
+            break
+        rows = slice(None) if len(idx) == len(theta) else idx  # a view while every start is active
+        J, e_now, theta_now, squared_now = de[rows], e[rows], theta[rows], squared[rows]
+        J_t = J.transpose(0, 2, 1)
+        A = J_t @ J + (squared_now + 1e-12)[:, None, None] * eye
+        step = _solve_small(A, (J_t @ e_now[..., None])[..., 0])
+        trial = np.minimum(np.maximum(theta_now - step, lo), hi)
+        e_trial, de_trial, along_trial = residuals(trial)
+        squared_trial = (e_trial * e_trial).sum(axis=1)
+        stuck = (squared_trial >= squared_now) & (np.abs(trial - theta_now).max(axis=1) < 1e-12)
         active[idx[stuck]] = False
-        moved = idx[~stuck]
-        theta[moved], e[moved], de[moved] = trial[~stuck], e_trial[~stuck], de_trial[~stuck]
-    return theta, np.linalg.norm(e, axis=1)
+        go = ~stuck
+        moved = idx[go]
+        theta[moved], e[moved], de[moved] = trial[go], e_trial[go], de_trial[go]
+        squared[moved], along[moved] = squared_trial[go], along_trial[go]
+    return theta, np.sqrt(squared), along
+
+
+def _solve_small(A, b):
+    """``x (s, k)`` with ``A x = b`` for ``A (s, k, k)`` symmetric positive definite: Cramer's rule for
+    two unknowns (a LAPACK call costs more than the arithmetic), else ``numpy.linalg.solve``."""
+    if A.shape[1] != 2:
+        return np.linalg.solve(A, b[..., None])[..., 0]
+    a, c, d = A[:, 0, 0], A[:, 0, 1], A[:, 1, 1]
+    x = np.empty_like(b)
+    x[:, 0], x[:, 1] = d * b[:, 0] - c * b[:, 1], a * b[:, 1] - c * b[:, 0]
+    return x / (a * d - c * c)[:, None]
 
 
 # Shortest distance from a sensor frame to the surface it measures, metres: the frame is at the
@@ -188,26 +202,48 @@ def grid_poses(hand, frame: str, dofs, grid, inner: bool = False):
 _GRID_POSES: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 
 
-def _grid_starts(hand, q, frame, dofs, lo, hi, target, n_starts, grid=(36, 9)):
-    """Starting joint values: the grid postures whose axis passes closest to ``target`` in front."""
+def _grid_starts(hand, q, frame, dofs, target, n_starts, grid=(36, 9)):
+    """Starting joint values ``(m, k)``: the grid postures whose axis passes closest to ``target`` in
+    front, at ring angles more than 20 degrees apart (the other joints at ``q``'s)."""
     values, poses = grid_poses(hand, frame, dofs, grid, inner=True)
+    ring_of, far = _ring_separation(hand, values)
     d = target - poses[:, :3, 3]
     axis = poses[:, :3, 2]
-    along = np.einsum("ij,ij->i", axis, d)
+    along = (axis * d).sum(axis=1)
     miss = np.linalg.norm(d - along[:, None] * axis, axis=1)
     front = np.flatnonzero(along > 0)
-    starts = []
-    for ring, bend in values[front[np.lexsort((values[front, 1], values[front, 0], miss[front]))]]:
-        if all(abs(np.angle(np.exp(1j * (ring - s[0])))) > np.radians(20) for s in starts):
-            starts.append(np.clip(np.r_[ring, bend, q[dofs[2:]]], lo, hi))
-        if len(starts) == n_starts:
+    rows, rings = [], []
+    for row in front[np.lexsort((values[front, 1], values[front, 0], miss[front]))].tolist():
+        ring = ring_of[row]
+        if all(far[ring][other] for other in rings):
+            rows.append(row)
+            rings.append(ring)
+        if len(rows) == n_starts:
             break
-    return starts
+    return np.hstack([values[rows], np.broadcast_to(q[dofs[2:]], (len(rows), len(dofs) - 2))])
 
 
-def _same_angles(a, b, full_turn, atol=1e-4) -> bool:
-    diff = np.where(full_turn, np.angle(np.exp(1j * (a - b))), a - b)
-    return bool(np.all(np.abs(diff) <= atol))
+def _ring_separation(hand, values):
+    """For a grid's joint values ``(m, 2)``: the index of each row's ring angle among the grid's rings
+    (a list), and whether two rings are more than 20 degrees apart (a list of lists of bool, by index),
+    cached per grid (the aiming's start search asks it for every pair it considers)."""
+    tables = _RING_SEPARATION.setdefault(hand, {})
+    entry = tables.get(id(values))
+    if entry is None or entry[0] is not values:
+        rings, ring_of = np.unique(values[:, 0], return_inverse=True)
+        far = [[bool(abs(np.angle(np.exp(1j * (a - b)))) > np.radians(20)) for b in rings] for a in rings]
+        entry = tables[id(values)] = (values, ring_of.tolist(), far)
+    return entry[1], entry[2]
+
+
+_RING_SEPARATION: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+
+
+def _same_angles(a, others, full_turn, atol=1e-4) -> bool:
+    """Whether the joint values ``a (k,)`` are within ``atol`` of one of ``others (m, k)``, a full-turn
+    joint's angles compared modulo a turn."""
+    diff = np.where(full_turn, np.angle(np.exp(1j * (a - others))), a - others)
+    return bool(np.any(np.all(np.abs(diff) <= atol, axis=1)))
 
 
 def aim_sensors(

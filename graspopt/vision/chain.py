@@ -44,13 +44,17 @@ class SensorChain:
         self.axes = J[3:].T.copy()  # (k, 3) omega_j
         # v_j = omega_j x (o - c_j): the point of the axis nearest the frame's origin is o + omega_j x v_j.
         self.points = self.T_ref[:3, 3] + np.cross(self.axes, J[:3].T)
-        # For axis_residuals: v @ K^T is omega x v, v @ (K^2)^T is omega x (omega x v); a point row is
-        # rotated about c_j (rows 1, 3, 5, ...: o and its derivatives are offset, only o by c_j).
-        skews = np.array([[[0.0, -w[2], w[1]], [w[2], 0.0, -w[0]], [-w[1], w[0], 0.0]] for w in self.axes])
-        self._skew_t = skews.transpose(0, 2, 1).copy()
-        self._skew2_t = (skews @ skews).transpose(0, 2, 1).copy()
-        self._offsets = np.zeros((len(self.dofs), 2 + 2 * len(self.dofs), 3))
-        self._offsets[:, 1] = self.points
+        # For axis_residuals, transposed to act on rows: E_j = I + sin A_j + (1 - cos) B_j in homogeneous
+        # coordinates, A_j = [[K_j, -K_j c_j], [0, 0]], B_j = [[K_j^2, -K_j^2 c_j], [0, 0]].
+        k = len(self.dofs)
+        self._A_t, self._B_t = np.zeros((k, 4, 4)), np.zeros((k, 4, 4))
+        for j, (w, c) in enumerate(zip(self.axes, self.points, strict=True)):
+            K = np.array([[0.0, -w[2], w[1]], [w[2], 0.0, -w[0]], [-w[1], w[0], 0.0]])
+            for M, S in ((self._A_t[j], K), (self._B_t[j], K @ K)):
+                M[:3, :3], M[3, :3] = S.T, -(S @ c)
+        self._eye4 = np.eye(4)
+        self._rows_ref = np.zeros((2 + 2 * k, 4))
+        self._rows_ref[0, :3], self._rows_ref[1] = self.T_ref[:3, 2], np.r_[self.T_ref[:3, 3], 1.0]
 
     def poses(self, theta):
         """Rotations ``(s, 3, 3)`` and origins ``(s, 3)`` of the frame at joint values ``theta (s, k)``,
@@ -74,31 +78,25 @@ class SensorChain:
         module docstring of :mod:`graspopt.vision.aiming` has the formulas.
 
         The frame's axis and origin and their derivatives are carried through the joints from the
-        last to the first as rows of one array, each joint rotating the rows it moves at once
-        (:meth:`poses` is the same product, as matrices): the derivatives of ``z`` and ``o`` in
-        joint ``j`` are ``omega_j x z`` and ``omega_j x (o - c_j)`` taken at joint ``j`` and then
-        moved by the joints before it.
+        last to the first as homogeneous rows of one array (directions ``(v, 0)``, the origin
+        ``(o, 1)``), each joint's ``E_j = I + sin(theta_j) A_j + (1 - cos(theta_j)) B_j`` moving the
+        rows it moves at once (:meth:`poses` is the same product, as matrices): the derivatives of
+        ``z`` and ``o`` in joint ``j`` are ``A_j (z, 0) = omega_j x z`` and
+        ``A_j (o, 1) = omega_j x (o - c_j)`` taken at joint ``j``, then moved by the joints before it.
         """
         theta = np.atleast_2d(theta)
         k = len(self.dofs)
-        delta = theta - self.theta_ref
-        sin, cos = np.sin(delta), np.cos(delta)
+        delta = (theta - self.theta_ref)[:, :, None, None]
+        sin, versine = np.sin(delta), 1.0 - np.cos(delta)
         # Rows: z, o, then (dz_j, do_j) for the joints already applied, the last joint first.
-        rows = np.empty((len(theta), 2 + 2 * k, 3))
-        rows[:, 0], rows[:, 1] = self.T_ref[:3, 2], self.T_ref[:3, 3]
+        rows = np.repeat(self._rows_ref[None], len(theta), axis=0)
         for j in range(k - 1, -1, -1):
             m = 2 + 2 * (k - 1 - j)
-            offset = self._offsets[j][:m]
-            moved = rows[:, :m] - offset
-            moved = (
-                moved
-                + sin[:, j, None, None] * (moved @ self._skew_t[j])
-                + (1.0 - cos[:, j, None, None]) * (moved @ self._skew2_t[j])
-            )
-            rows[:, :m] = moved + offset
-            rows[:, m : m + 2] = moved[:, :2] @ self._skew_t[j]  # omega_j x z, omega_j x (o - c_j)
-        z, o = rows[:, 0], rows[:, 1]
-        dz, do = rows[:, 2::2][:, ::-1], rows[:, 3::2][:, ::-1]  # (s, k, 3), the first joint first
+            moved = rows[:, :m] @ (self._eye4 + sin[:, j] * self._A_t[j] + versine[:, j] * self._B_t[j])
+            rows[:, :m] = moved
+            rows[:, m : m + 2] = moved[:, :2] @ self._A_t[j]
+        z, o = rows[:, 0, :3], rows[:, 1, :3]
+        dz, do = rows[:, 2::2, :3][:, ::-1], rows[:, 3::2, :3][:, ::-1]  # (s, k, 3), the first joint first
         d = target - o
         along = (z * d).sum(axis=1)
         e = d - z * along[:, None]
