@@ -951,3 +951,130 @@ def test_placed_copy_shares_its_originals_scene_and_creases():
     np.testing.assert_allclose(crease_distance(placed, points), crease_distance(plain, points), atol=1e-12)
     placed.vertices[0] += 1e-3
     assert rigid_original(placed) is None
+
+
+# --- Pointing a sensing finger: the Levenberg-Marquardt against a closed form (helper "aim") ---
+
+
+def _pointing_roots(chain, target):
+    """Every ``(ring, bend)`` putting the beam's line through ``target``, either way along it, by the
+    Paden-Kahan subproblems: the beam is perpendicular to the bend axis and meets it at ``b``, so it
+    sweeps the plane through ``b`` normal to the bend axis. The ring angle ``r`` puts the target in
+    that plane, ``omega_2 . (R(omega_1, -r) (p - c_1) + c_1 - b) = 0``, an equation
+    ``A cos r + B sin r = C`` (two roots), then the bend turns ``z`` onto ``+-(p' - b)``."""
+    (w1, w2), (c1, c2) = chain.axes, chain.points
+    o_ref, z_ref = chain.T_ref[:3, 3], chain.T_ref[:3, 2]
+    assert abs(z_ref @ w2) < 1e-12 and abs(np.cross(z_ref, w2) @ (c2 - o_ref)) < 1e-12  # the premise
+    b = o_ref + z_ref * (z_ref @ (c2 - o_ref))
+    u = target - c1
+    along_ring = w1 * (w1 @ u)
+    across = u - along_ring
+    A, B, C = w2 @ across, -(w2 @ np.cross(w1, u)), w2 @ (b - c1 - along_ring)
+    rho = np.hypot(A, B)
+    if rho <= abs(C):
+        return np.empty((0, 2))
+    roots = []
+    for ring in np.arctan2(B, A) + np.array([1.0, -1.0]) * np.arccos(C / rho):
+        moved = along_ring + np.cos(ring) * across - np.sin(ring) * np.cross(w1, u) + c1
+        v = (moved - b) / np.linalg.norm(moved - b)
+        for sign in (1.0, -1.0):
+            roots.append([ring, np.arctan2(w2 @ np.cross(z_ref, sign * v), z_ref @ (sign * v))])
+    return chain.theta_ref + np.array(roots)
+
+
+def _pointing_targets(hand, frame, dofs, rng, n):
+    """Targets on the beam of random postures (the bend also up to 0.03 rad past its limits), behind
+    the frame, anywhere in a box, and within 1 mm of the ring's axis (where the ring angle is
+    nearly free). On the paper hand every target off the ring axis is in front of some posture
+    (20,000 in a 0.6 m box were), so there is no class of unreachable targets to draw from."""
+    from graspopt.vision.chain import sensor_chain
+
+    chain = sensor_chain(hand, frame, dofs)
+    lo, hi = hand.lower[dofs], hand.upper[dofs]
+    targets = []
+    for kind in ("front", "limit", "behind", "box", "ring axis"):
+        for _ in range(n):
+            theta = rng.uniform(lo, hi)
+            if kind == "limit":
+                theta[1] = rng.choice([lo[1], hi[1]]) + rng.uniform(-0.03, 0.03)
+            q = hand.neutral()
+            q[dofs] = theta
+            T = hand.frame_pose(q, frame)
+            reach = rng.uniform(0.01, 0.12)
+            target = {
+                "front": T[:3, 3] + reach * T[:3, 2],
+                "limit": T[:3, 3] + reach * T[:3, 2],
+                "behind": T[:3, 3] - reach * T[:3, 2],
+                "box": rng.uniform(-0.25, 0.25, 3),
+                "ring axis": chain.points[0]
+                + rng.uniform(-0.2, 0.2) * chain.axes[0]
+                + np.cross(chain.axes[0], rng.normal(size=3)) * 1e-3 / np.sqrt(3),
+            }[kind]
+            targets.append((kind, target))
+    return chain, targets
+
+
+@pytest.mark.parametrize("finger", ["laser", "eye"])
+def test_pointing_solutions_are_the_closed_forms_roots(paper_hand, finger):
+    """point_finger's solutions on 250 targets (both branches, near the bend's limits, behind the
+    frame, anywhere, near the ring axis) against the closed form's roots within the limits with the
+    target in front (checked with Pinocchio's frame pose): each solution is one of them (to the
+    angles its miss tolerance allows), it finds one root always and every root for nearly all targets
+    away from the ring axis."""
+    from graspopt.vision import point_finger
+
+    tol = 1e-7
+    rng = np.random.default_rng(7)
+    frame, dofs = paper_hand.sensors[finger].tip_frame, paper_hand.finger_dofs(finger)
+    lo, hi = paper_hand.lower[dofs], paper_hand.upper[dofs]
+    chain, targets = _pointing_targets(paper_hand, frame, dofs, rng, 50)
+    all_found = 0
+    for kind, target in targets:
+        roots = []
+        for root in _pointing_roots(chain, target):
+            # The ring is a full turn; the bend's range is shorter than a turn: one value is inside.
+            turns = np.round((root[1] - (lo[1] + hi[1]) / 2) / (2 * np.pi))
+            root = np.array([root[0], root[1] - 2 * np.pi * turns])
+            q = paper_hand.neutral()
+            q[dofs] = root
+            T = paper_hand.frame_pose(q, frame)
+            d = target - T[:3, 3]
+            assert np.linalg.norm(d - T[:3, 2] * (T[:3, 2] @ d)) < 1e-12  # on the beam's line
+            if lo[1] <= root[1] <= hi[1] and T[:3, 2] @ d > 0:
+                # A miss of tol moves the joints by up to tol / (the derivative's least singular value).
+                de = chain.axis_residuals(root[None], target)[1][0]
+                slack = 2 * tol / np.linalg.svd(de, compute_uv=False)[-1]
+                roots.append((root, slack))
+        q0 = paper_hand.neutral()
+        q0[dofs] = rng.uniform(lo, hi)
+        solutions, miss = point_finger(paper_hand, q0, finger, target, tol=tol)
+        assert roots, kind  # every target is in front of some posture (see _pointing_targets)
+        assert solutions and miss <= tol  # at least one branch, always
+        for solution in solutions:
+            assert np.all((lo <= solution[dofs]) & (solution[dofs] <= hi))
+            gaps = [np.abs(np.angle(np.exp(1j * (solution[dofs] - r)))).max() / slack for r, slack in roots]
+            assert min(gaps) < 1.0
+        all_found += len(solutions) == len(roots) and kind != "ring axis"
+    # Near the ring axis the two ring roots are a turn's half apart and the starts find one of them
+    # about half the time; elsewhere the five starts miss a branch for about 1 target in 30.
+    assert all_found >= 0.9 * sum(kind != "ring axis" for kind, _ in targets)
+
+
+def test_pointing_with_the_hands_kinematics_agrees(paper_hand, monkeypatch):
+    """point_finger on the product of exponentials and on the hand's own kinematics (Pinocchio, the
+    path for a hand whose chain check fails): the same solutions, in the same order, and misses."""
+    from graspopt.vision import aiming
+
+    rng = np.random.default_rng(3)
+    frame, dofs = paper_hand.sensors["laser"].tip_frame, paper_hand.finger_dofs("laser")
+    _, targets = _pointing_targets(paper_hand, frame, dofs, rng, 2)
+    runs = []
+    for use_chain in (True, False):
+        if not use_chain:
+            monkeypatch.setattr(aiming, "sensor_chain", lambda *args: None)
+        runs.append([aiming.point_finger(paper_hand, paper_hand.neutral(), "laser", t) for _, t in targets])
+    for (fast, fast_miss), (slow, slow_miss) in zip(*runs, strict=True):
+        assert len(fast) == len(slow)
+        for a, b in zip(fast, slow, strict=True):
+            np.testing.assert_allclose(a, b, atol=1e-9)
+        assert fast_miss == pytest.approx(slow_miss, abs=1e-12)
