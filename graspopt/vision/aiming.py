@@ -106,11 +106,13 @@ def point_finger(hand, q0, finger: str, target, n_starts: int = 4, tol: float = 
         along[wrapped] = residuals(thetas[wrapped])[2]
     in_front = along > 0
     best = miss[in_front].min(initial=np.inf)
+    found = thetas[(miss <= tol) & in_front]
+    same = _same_angles(found, full_turn)
     kept = []
-    for i in np.flatnonzero((miss <= tol) & in_front):
-        if not kept or not _same_angles(thetas[i], thetas[kept], full_turn):
+    for i in range(len(found)):
+        if not any(same[i][j] for j in kept):
             kept.append(i)
-    return [with_joints(theta) for theta in thetas[kept]], best
+    return [with_joints(theta) for theta in found[kept]], best
 
 
 def _solve_pointing(residuals, theta, lo, hi, tol, iterations: int = 40):
@@ -239,11 +241,12 @@ def _ring_separation(hand, values):
 _RING_SEPARATION: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 
 
-def _same_angles(a, others, full_turn, atol=1e-4) -> bool:
-    """Whether the joint values ``a (k,)`` are within ``atol`` of one of ``others (m, k)``, a full-turn
-    joint's angles compared modulo a turn."""
-    diff = np.where(full_turn, np.angle(np.exp(1j * (a - others))), a - others)
-    return bool(np.any(np.all(np.abs(diff) <= atol, axis=1)))
+def _same_angles(thetas, full_turn, atol=1e-4):
+    """Whether joint values ``thetas (m, k)`` are pairwise within ``atol`` (``(m, m)`` bool), a
+    full-turn joint's angles compared modulo a turn."""
+    diff = thetas[:, None] - thetas[None]
+    diff = np.where(full_turn, np.angle(np.exp(1j * diff)), diff)
+    return np.all(np.abs(diff) <= atol, axis=2).tolist()
 
 
 def aim_sensors(
