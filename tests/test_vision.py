@@ -951,3 +951,76 @@ def test_placed_copy_shares_its_originals_scene_and_creases():
     np.testing.assert_allclose(crease_distance(placed, points), crease_distance(plain, points), atol=1e-12)
     placed.vertices[0] += 1e-3
     assert rigid_original(placed) is None
+
+
+# ------------------------------------------------------------- the measurement's cost (measure)
+
+
+def _pose_jacobians_by_twisting_every_pose(caster, rays, which, T_L, T_C, fits, weights, selections):
+    """The pose Jacobians as first written: all 13 poses twisted (zero twists too), einsum throughout."""
+    from graspopt.vision.cross import _twisted
+
+    steps = np.array([1e-6] * 3 + [1e-5] * 3)
+    twists = np.zeros((13, 2, 6))
+    for j in range(6):
+        twists[1 + j, 0, j] = twists[7 + j, 1, j] = steps[j]
+    T_Ls = np.array([_twisted(T_L, t[0]) for t in twists])
+    T_Cs = np.array([_twisted(T_C, t[1]) for t in twists])
+    o, R_L, c, R_C = T_Ls[:, :3, 3], T_Ls[:, :3, :3], T_Cs[:, :3, 3], T_Cs[:, :3, :3]
+    d = np.einsum("bij,kj->bki", R_C, rays)
+    n_plane = np.where((which == 0)[None, :, None], R_L[:, None, :, 1], R_L[:, None, :, 0])
+    scale = np.einsum("bki,bi->bk", n_plane, o - c) / np.einsum("bki,bki->bk", d, n_plane)
+    local = np.einsum("bki,bij->bkj", c[:, None] + scale[..., None] * d - o[:, None], R_L)
+    ranges, slopes = np.empty((13, 2)), np.empty((13, 2))
+    for k in (0, 1):
+        c0, phi = fits[k].frame
+        cp, sp = np.cos(phi), np.sin(phi)
+        u, w = local[:, selections[k], k], local[:, selections[k], 2] - c0
+        xi, eta = cp * u + sp * w, cp * w - sp * u
+        A = np.stack([np.ones_like(xi), xi, xi * xi], axis=2)
+        rhs = np.einsum("bmi,bm->bi", A, eta)[..., None]
+        e = np.linalg.solve(np.einsum("bmi,bmj->bij", A, A), rhs)[..., 0]
+        xi0 = np.zeros(13)
+        for _ in range(4):
+            xi0 = (e[:, 0] + e[:, 1] * xi0 + e[:, 2] * xi0**2) * sp / cp
+        ranges[:, k] = c0 + sp * xi0 + cp * (e[:, 0] + e[:, 1] * xi0 + e[:, 2] * xi0**2)
+        slopes[:, k] = np.tan(phi + np.arctan(e[:, 1] + 2.0 * e[:, 2] * xi0))
+    m = np.column_stack([-slopes, np.ones(13)])
+    normals = np.einsum("bij,bj->bi", R_L, m / np.linalg.norm(m, axis=1, keepdims=True))
+    true_range = caster.first_hits(o, R_L[:, :, 2])[1]
+    error = np.column_stack([ranges @ weights - true_range, normals, ranges[:, 0] - ranges[:, 1]])
+    J = ((error[1:] - error[0]) / np.tile(steps, 2)[:, None]).T
+    J[:, ~np.isfinite(J).all(axis=0)] = 0.0
+    return J[:, :6], J[:, 6:]
+
+
+def test_pose_jacobians_agree_with_twisting_every_pose(paper_hand, monkeypatch):
+    """The 12 twisted poses of the pose Jacobians, with the beam cast once per laser pose, against
+    every pose twisted and cast (their first version): the same finite differences but for
+    round-off, amplified by the steps' 1e-5 (relative 1e-9 of the largest entry), on a rig and at
+    an aiming of the hand (its encoder and calibration terms)."""
+    from graspopt.vision import cross
+
+    calls = []
+    fast = cross._pose_jacobians
+
+    def both(*args):
+        calls.append((fast(*args), _pose_jacobians_by_twisting_every_pose(*args)))
+        return calls[-1][0]
+
+    monkeypatch.setattr(cross, "_pose_jacobians", both)
+    box = load_object("box")
+    laser, cam = rig_poses(np.array([0.03, 0.004, -0.006]), np.array([-1.0, 0.3, 0.2]), 0.05, 0.03)
+    assert measure_cross(box, laser, cam, errors=SensorErrors(), rng=0).valid
+    held, centre = held_box(paper_hand)
+    direction = np.array([-0.95, -0.25, -0.2]) / np.linalg.norm([-0.95, -0.25, -0.2])
+    start = centre + np.array([0.2, 0.05, 0.05])
+    target = RayCaster(held).first_hits(start[None], direction[None])[0][0]
+    q, ok, why = aim_sensors(paper_hand, target, held)
+    assert ok, why
+    assert measure_with_hand(paper_hand, q, held, rng=1).valid
+    assert len(calls) == 2
+    for fast_pair, reference_pair in calls:
+        for J, reference in zip(fast_pair, reference_pair, strict=True):
+            assert np.abs(reference).max() > 0.01
+            np.testing.assert_allclose(J, reference, rtol=0, atol=1e-9 * np.abs(reference).max())

@@ -811,20 +811,18 @@ def _pose_jacobians(caster, rays, which, T_L, T_C, fits, weights, selections):
 
     ``rays`` (k, 3): the camera-frame rays of the stripe pixels; ``which`` (k,) their stripe.
     """
-    steps = np.array([1e-6] * 3 + [1e-5] * 3)  # metres, radians: linear, far above round-off
-    n = 13  # the unmoved poses, then the laser's 6 twists, then the camera's 6
-    twists = np.zeros((n, 2, 6))
-    for j in range(6):
-        twists[1 + j, 0, j] = steps[j]
-        twists[7 + j, 1, j] = steps[j]
-    T_Ls = np.array([_twisted(T_L, t[0]) for t in twists])
-    T_Cs = np.array([_twisted(T_C, t[1]) for t in twists])
+    # The unmoved poses, then the laser's 6 twists (camera unmoved), then the camera's 6.
+    moved_L = [_twisted(T_L, twist) for twist in _TWISTS]
+    moved_C = [_twisted(T_C, twist) for twist in _TWISTS]
+    T_Ls = np.array([T_L, *moved_L, *[T_L] * 6])
+    T_Cs = np.array([T_C, *[T_C] * 6, *moved_C])
+    n = len(T_Ls)
     o, R_L, c, R_C = T_Ls[:, :3, 3], T_Ls[:, :3, :3], T_Cs[:, :3, 3], T_Cs[:, :3, :3]
-    d = np.einsum("bij,kj->bki", R_C, rays)  # (n, k, 3)
+    d = rays @ R_C.transpose(0, 2, 1)  # (n, k, 3) world-frame rays
     n_plane = np.where((which == 0)[None, :, None], R_L[:, None, :, 1], R_L[:, None, :, 0])
     scale = np.einsum("bki,bi->bk", n_plane, o - c) / np.einsum("bki,bki->bk", d, n_plane)
     pts = c[:, None] + scale[..., None] * d
-    local = np.einsum("bki,bij->bkj", pts - o[:, None], R_L)  # (n, k, 3)
+    local = (pts - o[:, None]) @ R_L  # (n, k, 3)
     ranges, slopes = np.empty((n, 2)), np.empty((n, 2))
     for k in (0, 1):
         idx = selections[k]
@@ -833,8 +831,8 @@ def _pose_jacobians(caster, rays, which, T_L, T_C, fits, weights, selections):
         u, w = local[:, idx, k], local[:, idx, 2] - c0
         xi, eta = cp * u + sp * w, cp * w - sp * u
         A = np.stack([np.ones_like(xi), xi, xi * xi], axis=2)  # (n, m, 3)
-        normal_matrix, rhs = np.einsum("bmi,bmj->bij", A, A), np.einsum("bmi,bm->bi", A, eta)
-        e = np.linalg.solve(normal_matrix, rhs[..., None])[..., 0]
+        normal_matrix, rhs = A.transpose(0, 2, 1) @ A, A.transpose(0, 2, 1) @ eta[..., None]
+        e = np.linalg.solve(normal_matrix, rhs)[..., 0]
         xi0 = np.zeros(n)
         for _ in range(4):
             xi0 = (e[:, 0] + e[:, 1] * xi0 + e[:, 2] * xi0**2) * sp / cp
@@ -843,11 +841,19 @@ def _pose_jacobians(caster, rays, which, T_L, T_C, fits, weights, selections):
         slopes[:, k] = np.tan(phi + np.arctan(e[:, 1] + 2.0 * e[:, 2] * xi0))
     m = np.column_stack([-slopes, np.ones(n)])
     normals = np.einsum("bij,bj->bi", R_L, m / np.linalg.norm(m, axis=1, keepdims=True))
-    _, true_range = caster.first_hits(o, R_L[:, :, 2])
+    # The beam moves with the laser's twists only: 7 rays (the camera's rows share the first).
+    _, beam_range = caster.first_hits(o[:7], R_L[:7, :, 2])
+    true_range = np.concatenate([beam_range, np.repeat(beam_range[:1], 6)])
     error = np.column_stack([ranges @ weights - true_range, normals, ranges[:, 0] - ranges[:, 1]])  # (n, 5)
-    J = ((error[1:] - error[0]) / np.tile(steps, 2)[:, None]).T  # (5, 12)
+    J = ((error[1:] - error[0]) / _TWIST_STEPS[:, None]).T  # (5, 12)
     J[:, ~np.isfinite(J).all(axis=0)] = 0.0  # a moved beam that misses the object: no information
     return J[:, :6], J[:, 6:]
+
+
+# The finite-difference steps of :func:`_pose_jacobians` (metres, radians: linear, far above
+# round-off), as the 6 twists ``(6, 6)`` of one pose, and for the laser's and the camera's (12,).
+_TWISTS = np.diag([1e-6] * 3 + [1e-5] * 3)
+_TWIST_STEPS = np.tile(np.diag(_TWISTS), 2)
 
 
 def measure_with_hand(
