@@ -66,18 +66,20 @@ class _Triangles:
             on_bc = (d4 - d3) / ((d4 - d3) + (d5 - d6))
             total = va + vb + vc
             inside_s, inside_t = vb / total, vc / total
-        # Ericson's regions in his order (the first that holds wins): corners a, b, edge ab, corner c,
-        # edge ac, edge bc; else the face itself.
+        # Ericson's regions in his order (the first that holds wins), with their (s, t): corners a,
+        # b, edge ab, corner c, edge ac, edge bc; else the face itself. Applied last region first,
+        # as np.select does, at a third of its cost on the few candidates a query has.
         regions = [
-            (d1 <= 0) & (d2 <= 0),
-            (d3 >= 0) & (d4 <= d3),
-            (vc <= 0) & (d1 >= 0) & (d3 <= 0),
-            (d6 >= 0) & (d5 <= d6),
-            (vb <= 0) & (d2 >= 0) & (d6 <= 0),
-            (va <= 0) & (d4 - d3 >= 0) & (d5 - d6 >= 0),
+            ((d1 <= 0) & (d2 <= 0), 0.0, 0.0),
+            ((d3 >= 0) & (d4 <= d3), 1.0, 0.0),
+            ((vc <= 0) & (d1 >= 0) & (d3 <= 0), on_ab, 0.0),
+            ((d6 >= 0) & (d5 <= d6), 0.0, 1.0),
+            ((vb <= 0) & (d2 >= 0) & (d6 <= 0), 0.0, on_ac),
+            ((va <= 0) & (d4 - d3 >= 0) & (d5 - d6 >= 0), 1.0 - on_bc, on_bc),
         ]
-        s = np.select(regions, [0.0, 1.0, on_ab, 0.0, 0.0, 1.0 - on_bc], inside_s)
-        t = np.select(regions, [0.0, 0.0, 0.0, 1.0, on_ac, on_bc], inside_t)
+        s, t = inside_s, inside_t
+        for region, s_in, t_in in reversed(regions):
+            s, t = np.where(region, s_in, s), np.where(region, t_in, t)
         closest = a + s[:, None] * e1 + t[:, None] * e2
         # A triangle without area (a segment or a point) breaks the regions' tests: the closest
         # point of its three edges instead.
@@ -143,7 +145,8 @@ def closest_points(mesh, points):
         gap = np.linalg.norm(chunk[rows] - on, axis=1)
         # Each point's nearest candidate: sorted by point, then by distance, the first of each point.
         order = np.lexsort((gap, rows))
-        first = order[np.r_[True, rows[order][1:] != rows[order][:-1]]]
+        sorted_rows = rows[order]
+        first = order[np.concatenate(([True], sorted_rows[1:] != sorted_rows[:-1]))]
         at = start + rows[first]
         closest[at], distance[at], face[at] = on[first], gap[first], faces[first]
     return closest, distance, face
