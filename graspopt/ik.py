@@ -263,14 +263,18 @@ def move_tip(hand, q, finger: str, goal, tol: float = 1e-3, iterations: int = 15
             return None
         previous = np.sqrt(squared)
         J = hand.frame_jacobian(q, frame)[:3, dofs]
-        step = J.T @ np.linalg.solve(J @ J.T + (1e-6 + squared) * np.eye(3), error)
+        step = J.T @ np.linalg.solve(J @ J.T + (1e-6 + squared) * _EYE3, error)
         moved = q[dofs] + step
-        q[dofs] = np.clip(moved, lo, hi)
-        at_limit = bool((q[dofs] != moved).any())
+        clipped = np.minimum(np.maximum(moved, lo), hi)  # np.clip's values, without its overhead
+        q[dofs] = clipped
+        at_limit = bool((clipped != moved).any())
     error = goal - hand.frame_pose(q, frame)[:3, 3]
     return q if error @ error <= tol**2 else None
 
 
+# The damping term's identity, made once (read only).
+_EYE3 = np.eye(3)
+_EYE3.flags.writeable = False
 # A tip move whose error falls by less than this factor in one step, at a joint limit, stalls: the
 # goal is out of the finger's reach there, and the remaining steps would creep along the limit (the
 # sensor aiming's back-offs in random 000-009's incircle plans: 528 of 702 moves failed, each after
