@@ -1024,3 +1024,21 @@ def test_pose_jacobians_agree_with_twisting_every_pose(paper_hand, monkeypatch):
         for J, reference in zip(fast_pair, reference_pair, strict=True):
             assert np.abs(reference).max() > 0.01
             np.testing.assert_allclose(J, reference, rtol=0, atol=1e-9 * np.abs(reference).max())
+
+
+@pytest.mark.parametrize("name", ["paper", "allegro"])
+def test_hand_occluders_are_closed_as_their_unchecked_ray_scene_assumes(name):
+    """The occluders' ray scene is built without :func:`check_mesh` (ray_caster's ``closed``): at
+    random configurations within the limits they are watertight, finite, and not empty."""
+    from graspopt import load_hand
+    from graspopt.vision import hand_occluders
+    from graspopt.vision.cross import ray_caster
+
+    hand = load_hand(name)
+    rng = np.random.default_rng(2)
+    for _ in range(3):
+        q = rng.uniform(np.maximum(hand.lower, -np.pi), np.minimum(hand.upper, np.pi))
+        occluders = hand_occluders(hand, q)
+        assert occluders.is_watertight and len(occluders.faces) > 100
+        assert np.isfinite(occluders.vertices).all()
+        assert ray_caster(occluders) is ray_caster(occluders)

@@ -233,10 +233,13 @@ class _EmbreeScene:
 _CASTERS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 
 
-def ray_caster(mesh) -> RayCaster:
+def ray_caster(mesh, *, closed: bool = False) -> RayCaster:
     """The :class:`RayCaster` of a mesh, checked (:func:`graspopt.objects.check_mesh`) and built once
     per version of the mesh's data and ray backend, so repeated measurements skip both. A rigid copy
-    made by :func:`placed_copy`, unchanged since, queries its original's scene instead."""
+    made by :func:`placed_copy`, unchanged since, queries its original's scene instead.
+
+    ``closed=True`` skips the check for a mesh that is closed and finite by construction (the hand's
+    occluders, :func:`graspopt.vision.hand_occluders`: a new one for each posture of the fingers)."""
     if not hasattr(mesh, "ray"):
         raise GraspError(f"mesh must be a trimesh.Trimesh, got {type(mesh).__name__}")
     key = (hash(mesh), id(mesh.ray))
@@ -245,7 +248,8 @@ def ray_caster(mesh) -> RayCaster:
         return cached[1]
     original = rigid_original(mesh)
     if original is None:
-        check_mesh(mesh)
+        if not closed:
+            check_mesh(mesh)
         caster = RayCaster(mesh)
     else:
         caster = RayCaster(mesh, _rigid_copy_of=(ray_caster(original[0]), original[1]))

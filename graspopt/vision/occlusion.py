@@ -99,6 +99,8 @@ def hand_occluders(hand, q):
     import pinocchio as pin
     import trimesh
 
+    from .cross import ray_caster
+
     q = as_hand(hand).check_q(q)
     sensing = _sensing_joints(hand)
     for joint in sensing:  # the key ignores the sensing fingers' joints
@@ -115,6 +117,9 @@ def hand_occluders(hand, q):
     R, t = placements[owner, :3, :3], placements[owner, :3, 3]
     posed = np.einsum("vij,vj->vi", R, vertices) + t
     result = trimesh.Trimesh(posed, faces, process=False)
+    # Closed primitives at finite placements: its ray scene (every caller casts rays at it) is
+    # built without the watertightness check a mesh from elsewhere needs.
+    ray_caster(result, closed=True)
     if len(per_hand) >= _POSED_CACHE:
         per_hand.pop(next(iter(per_hand)))
     per_hand[key] = result
