@@ -530,14 +530,16 @@ def back_off_fingers(hand, q, mesh, standoff: float = 0.02) -> np.ndarray:
         (down + side) / np.maximum(np.linalg.norm(down + side, axis=1, keepdims=True), 1e-12)
         for side in (sideways, -sideways)
     ]
-    moves = [(d, step) for step in (standoff, standoff / 2) for d in (down, palm_down, outward, *slanted)]
-    for i in np.flatnonzero(pending):
+    touching = np.flatnonzero(pending)
+    directions = np.stack([down, palm_down, outward, *slanted] * 2, axis=1)[touching]  # (t, 10, 3)
+    steps = np.repeat([standoff, standoff / 2], 5)
+    goals = tips[touching, None] + steps[:, None] * directions
+    # The tip must leave the surface, not slide along it (nor into the object): one query for every
+    # candidate goal of every touching finger, then per finger the first clear one it reaches.
+    clearances = closest_points(mesh, goals.reshape(-1, 3))[1].reshape(goals.shape[:2])
+    for i, finger_goals, clearance in zip(touching, goals, clearances, strict=True):
         name = fingers[i]
-        goals = np.array([tips[i] + step * direction[i] for direction, step in moves])
-        # The tip must leave the surface, not slide along it (nor into the object): one query for
-        # every candidate goal, then the first clear one the finger reaches.
-        clearance = closest_points(mesh, goals)[1]
-        for goal, (_, step), gap in zip(goals, moves, clearance, strict=True):
+        for goal, step, gap in zip(finger_goals, steps, clearance, strict=True):
             if gap < radii[i] + 0.4 * step:
                 continue
             q_try = move_tip(hand, q, name, goal)
