@@ -335,6 +335,7 @@ def aimings(
     eye_grid=(72, 19),
     max_checks=12,
     verify=True,
+    _pointings=None,
 ):
     """The aimings :func:`aim_sensors` accepts, best first: yields ``(q, "")`` for each, then
     ``(None, why the last one failed)`` once they run out (the furthest-reaching failure).
@@ -344,7 +345,9 @@ def aimings(
 
     A caller whose noisy measurement fails at one aiming re-aims at the next
     (:func:`measure_contact`). The options are :func:`aim_sensors`'; ``verify=False`` skips the
-    noise-free trial measurement (for a caller that measures each aiming anyway).
+    noise-free trial measurement (for a caller that measures each aiming anyway). ``_pointings``, a
+    dict, keeps the laser's pointing solutions by its joint values for another call at the same
+    target (they depend on nothing else).
     """
     camera = Camera.default() if camera is None else camera
     errors = SensorErrors() if errors is None else errors
@@ -355,7 +358,17 @@ def aimings(
         q0 = back_off_fingers(hand, q0, mesh, standoff)
     # Two starts: the laser's axis passes through its bending joint, so it points at a target from
     # the target's side of the palm or across it, and the grid's best postures find both.
-    lasers, miss = point_finger(hand, q0, "laser", target, n_starts=_LASER_STARTS)
+    laser_dofs = hand.finger_dofs("laser")
+    key = q0[laser_dofs].tobytes()
+    if _pointings is not None and key in _pointings:
+        angles, miss = _pointings[key]
+        lasers = [q0.copy() for _ in angles]
+        for q_laser, theta in zip(lasers, angles, strict=True):
+            q_laser[laser_dofs] = theta
+    else:
+        lasers, miss = point_finger(hand, q0, "laser", target, n_starts=_LASER_STARTS)
+        if _pointings is not None:
+            _pointings[key] = ([q_laser[laser_dofs] for q_laser in lasers], miss)
     if not lasers:
         detail = f"closest miss {miss * 1e3:.2f} mm" if np.isfinite(miss) else "it is always behind the laser"
         yield None, f"unreachable: the laser cannot point at the target within its limits ({detail})"
@@ -462,10 +475,13 @@ def measure_contact(
     q0 = hand.neutral() if q0 is None else hand.check_q(q0)
     errors = SensorErrors() if errors is None else errors
     standoff = aim_options.pop("standoff", 0.02)
-    why, tried = "", 0
-    # A grasping fingertip backed off into the beam or the view is backed off further, once.
+    why, tried, pointings = "", 0, {}
+    # A grasping fingertip backed off into the beam or the view is backed off further, once (the
+    # laser's pointing at the target found once for both).
     for backed_off in (standoff, _FURTHER * standoff):
-        options = dict(aim_options, camera=camera, errors=errors, verify=False, standoff=backed_off)
+        options = dict(
+            aim_options, camera=camera, errors=errors, verify=False, standoff=backed_off, _pointings=pointings
+        )
         for q, why in aimings(hand, target, mesh, q0, **options):
             if q is None:
                 break
