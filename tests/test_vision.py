@@ -1044,9 +1044,10 @@ def test_hand_occluders_are_closed_as_their_unchecked_ray_scene_assumes(name):
         assert ray_caster(occluders) is ray_caster(occluders)
 
 
-def test_aimings_reuse_the_lasers_pointing_as_if_found_again(paper_hand, monkeypatch):
+def test_aimings_reuse_what_the_grasping_fingers_do_not_change(paper_hand, monkeypatch):
     """measure_contact's second pass (the fingertips backed off by another distance) takes the laser's
-    pointing solutions from its first: the aimings it yields are those of a fresh search."""
+    pointing solutions, the target's normal and the view scores from its first: the aimings it
+    yields are those of a fresh search."""
     from graspopt.vision import aiming
 
     box, centre = held_box(paper_hand)
@@ -1055,16 +1056,19 @@ def test_aimings_reuse_the_lasers_pointing_as_if_found_again(paper_hand, monkeyp
     start = centre + np.array([0.2, 0.05, 0.05])
     target = RayCaster(box).first_hits(start[None], direction[None])[0][0]
     options = dict(verify=False, max_checks=3)
-    pointings = {}
+    memo = {}
     # Here the fingertips backed off by 4 cm block the beam, by 2 cm they do not.
-    first = list(aiming.aimings(paper_hand, target, box, q0, standoff=0.04, _pointings=pointings, **options))
+    first = list(aiming.aimings(paper_hand, target, box, q0, standoff=0.04, _memo=memo, **options))
     fresh = list(aiming.aimings(paper_hand, target, box, q0, standoff=0.02, **options))
     searches = []
     monkeypatch.setattr(aiming, "point_finger", lambda *a, **k: searches.append(a) or ([], np.inf))
-    reused = list(aiming.aimings(paper_hand, target, box, q0, standoff=0.02, _pointings=pointings, **options))
-    assert not searches and len(pointings) == 1 and first[0][0] is None
-    assert len(reused) == len(fresh) > 1
-    for (q_reused, why_reused), (q_fresh, why_fresh) in zip(reused, fresh, strict=True):
-        assert why_reused == why_fresh
-        if q_fresh is not None:
-            np.testing.assert_array_equal(q_reused, q_fresh)
+    reused = list(aiming.aimings(paper_hand, target, box, q0, standoff=0.02, _memo=memo, **options))
+    monkeypatch.setattr(aiming, "view_scores", lambda *a, **k: searches.append(a) or (None, "none"))
+    again = list(aiming.aimings(paper_hand, target, box, q0, standoff=0.02, _memo=memo, **options))
+    assert not searches and first[0][0] is None
+    assert len(reused) == len(again) == len(fresh) > 1
+    for (q_fresh, why_fresh), *others in zip(fresh, reused, again, strict=True):
+        for q, why in others:
+            assert why == why_fresh
+            if q_fresh is not None:
+                np.testing.assert_array_equal(q, q_fresh)

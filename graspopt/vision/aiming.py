@@ -307,10 +307,11 @@ def aim_sensors(
         eye_grid=eye_grid,
         max_checks=max_checks,
     )
-    why = ""
-    # A grasping fingertip backed off into the beam or the view is backed off further, once.
+    why, memo = "", {}
+    # A grasping fingertip backed off into the beam or the view is backed off further, once (what
+    # does not depend on the grasping fingers found once for both, :func:`aimings`' ``_memo``).
     for backed_off in (standoff, _FURTHER * standoff):
-        q, why = next(aimings(hand, target, mesh, q0, **dict(options, standoff=backed_off)))
+        q, why = next(aimings(hand, target, mesh, q0, **dict(options, standoff=backed_off, _memo=memo)))
         if q is not None:
             return q, True, ""
         if "by the hand" not in why or standoff <= 0 or mesh is None:
@@ -335,7 +336,7 @@ def aimings(
     eye_grid=(72, 19),
     max_checks=12,
     verify=True,
-    _pointings=None,
+    _memo=None,
 ):
     """The aimings :func:`aim_sensors` accepts, best first: yields ``(q, "")`` for each, then
     ``(None, why the last one failed)`` once they run out (the furthest-reaching failure).
@@ -345,10 +346,12 @@ def aimings(
 
     A caller whose noisy measurement fails at one aiming re-aims at the next
     (:func:`measure_contact`). The options are :func:`aim_sensors`'; ``verify=False`` skips the
-    noise-free trial measurement (for a caller that measures each aiming anyway). ``_pointings``, a
-    dict, keeps the laser's pointing solutions by its joint values for another call at the same
-    target (they depend on nothing else).
+    noise-free trial measurement (for a caller that measures each aiming anyway). ``_memo``, a dict,
+    keeps what does not depend on the grasping fingers for another call at the same target with the
+    same options (the retry with the fingertips backed off further): the laser's pointing solutions
+    (by its joint values), the target's normal, each laser posture's view scores.
     """
+    memo = {} if _memo is None else _memo
     camera = Camera.default() if camera is None else camera
     errors = SensorErrors() if errors is None else errors
     min_range = _HOUSING_STANDOFF if min_range is None else min_range
@@ -359,16 +362,15 @@ def aimings(
     # Two starts: the laser's axis passes through its bending joint, so it points at a target from
     # the target's side of the palm or across it, and the grid's best postures find both.
     laser_dofs = hand.finger_dofs("laser")
-    key = q0[laser_dofs].tobytes()
-    if _pointings is not None and key in _pointings:
-        angles, miss = _pointings[key]
+    key = ("laser", q0[laser_dofs].tobytes())
+    if key in memo:
+        angles, miss = memo[key]
         lasers = [q0.copy() for _ in angles]
         for q_laser, theta in zip(lasers, angles, strict=True):
             q_laser[laser_dofs] = theta
     else:
         lasers, miss = point_finger(hand, q0, "laser", target, n_starts=_LASER_STARTS)
-        if _pointings is not None:
-            _pointings[key] = ([q_laser[laser_dofs] for q_laser in lasers], miss)
+        memo[key] = ([q_laser[laser_dofs] for q_laser in lasers], miss)
     if not lasers:
         detail = f"closest miss {miss * 1e3:.2f} mm" if np.isfinite(miss) else "it is always behind the laser"
         yield None, f"unreachable: the laser cannot point at the target within its limits ({detail})"
@@ -384,9 +386,11 @@ def aimings(
         hand_caster = ray_caster(occluders)
     check_errors = errors.only("contrast")
     normal = None
-    if mesh is not None:
+    if mesh is not None and "normal" in memo:
+        normal = memo["normal"]
+    elif mesh is not None:
         _, _, face = closest_points(mesh, target[None])
-        normal = -np.asarray(mesh.face_normals)[face[0]]  # inward
+        normal = memo["normal"] = -np.asarray(mesh.face_normals)[face[0]]  # inward
     cos_grazing = np.cos(np.radians(grazing_deg))
     # The failure reported is the one that got furthest: (stage, reason), highest stage wins.
     failure = (0, "occluded: the laser reaches the target only through the object or grazing it")
@@ -406,11 +410,14 @@ def aimings(
         if why:
             failure = max(failure, (4, why))
             continue
-        far = np.linalg.norm(target - eye_poses[:, :3, 3], axis=1) >= min_range
-        score, why = view_scores(
-            T_L, eye_poses, target, camera, margin_px, min_triangulation_deg, normal, grazing_deg
-        )
-        score = np.where(far, score, -np.inf)
+        key = ("scores", T_L.tobytes())
+        if key not in memo:
+            far = np.linalg.norm(target - eye_poses[:, :3, 3], axis=1) >= min_range
+            score, why = view_scores(
+                T_L, eye_poses, target, camera, margin_px, min_triangulation_deg, normal, grazing_deg
+            )
+            memo[key] = np.where(far, score, -np.inf), why
+        score, why = memo[key]
         if why or not np.isfinite(score).any():
             why = why or (
                 f"too_close: every camera posture that sees the target is within "
@@ -475,13 +482,12 @@ def measure_contact(
     q0 = hand.neutral() if q0 is None else hand.check_q(q0)
     errors = SensorErrors() if errors is None else errors
     standoff = aim_options.pop("standoff", 0.02)
-    why, tried, pointings = "", 0, {}
-    # A grasping fingertip backed off into the beam or the view is backed off further, once (the
-    # laser's pointing at the target found once for both).
+    why, tried, memo = "", 0, {}
+    # A grasping fingertip backed off into the beam or the view is backed off further, once (what
+    # does not depend on the grasping fingers found once for both, ``memo``).
     for backed_off in (standoff, _FURTHER * standoff):
-        options = dict(
-            aim_options, camera=camera, errors=errors, verify=False, standoff=backed_off, _pointings=pointings
-        )
+        options = dict(aim_options, camera=camera, errors=errors, verify=False, standoff=backed_off)
+        options["_memo"] = memo
         for q, why in aimings(hand, target, mesh, q0, **options):
             if q is None:
                 break
