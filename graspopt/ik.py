@@ -275,6 +275,7 @@ def move_tip(hand, q, finger: str, goal, tol: float = 1e-3, iterations: int = 15
 # The damping term's identity, made once (read only).
 _EYE3 = np.eye(3)
 _EYE3.flags.writeable = False
+
 # A tip move whose error falls by less than this factor in one step, at a joint limit, stalls: the
 # goal is out of the finger's reach there, and the remaining steps would creep along the limit (the
 # sensor aiming's back-offs in random 000-009's incircle plans: 528 of 702 moves failed, each after
