@@ -1160,3 +1160,124 @@ def test_pointing_with_the_hands_kinematics_agrees(paper_hand, monkeypatch):
         for a, b in zip(fast, slow, strict=True):
             np.testing.assert_allclose(a, b, atol=1e-9)
         assert fast_miss == pytest.approx(slow_miss, abs=1e-12)
+
+
+# ------------------------------------------------------------- the measurement's cost (measure)
+
+
+def _pose_jacobians_by_twisting_every_pose(caster, rays, which, T_L, T_C, fits, weights, selections):
+    """The pose Jacobians as first written: all 13 poses twisted (zero twists too), einsum throughout."""
+    from graspopt.vision.cross import _twisted
+
+    steps = np.array([1e-6] * 3 + [1e-5] * 3)
+    twists = np.zeros((13, 2, 6))
+    for j in range(6):
+        twists[1 + j, 0, j] = twists[7 + j, 1, j] = steps[j]
+    T_Ls = np.array([_twisted(T_L, t[0]) for t in twists])
+    T_Cs = np.array([_twisted(T_C, t[1]) for t in twists])
+    o, R_L, c, R_C = T_Ls[:, :3, 3], T_Ls[:, :3, :3], T_Cs[:, :3, 3], T_Cs[:, :3, :3]
+    d = np.einsum("bij,kj->bki", R_C, rays)
+    n_plane = np.where((which == 0)[None, :, None], R_L[:, None, :, 1], R_L[:, None, :, 0])
+    scale = np.einsum("bki,bi->bk", n_plane, o - c) / np.einsum("bki,bki->bk", d, n_plane)
+    local = np.einsum("bki,bij->bkj", c[:, None] + scale[..., None] * d - o[:, None], R_L)
+    ranges, slopes = np.empty((13, 2)), np.empty((13, 2))
+    for k in (0, 1):
+        c0, phi = fits[k].frame
+        cp, sp = np.cos(phi), np.sin(phi)
+        u, w = local[:, selections[k], k], local[:, selections[k], 2] - c0
+        xi, eta = cp * u + sp * w, cp * w - sp * u
+        A = np.stack([np.ones_like(xi), xi, xi * xi], axis=2)
+        rhs = np.einsum("bmi,bm->bi", A, eta)[..., None]
+        e = np.linalg.solve(np.einsum("bmi,bmj->bij", A, A), rhs)[..., 0]
+        xi0 = np.zeros(13)
+        for _ in range(4):
+            xi0 = (e[:, 0] + e[:, 1] * xi0 + e[:, 2] * xi0**2) * sp / cp
+        ranges[:, k] = c0 + sp * xi0 + cp * (e[:, 0] + e[:, 1] * xi0 + e[:, 2] * xi0**2)
+        slopes[:, k] = np.tan(phi + np.arctan(e[:, 1] + 2.0 * e[:, 2] * xi0))
+    m = np.column_stack([-slopes, np.ones(13)])
+    normals = np.einsum("bij,bj->bi", R_L, m / np.linalg.norm(m, axis=1, keepdims=True))
+    true_range = caster.first_hits(o, R_L[:, :, 2])[1]
+    error = np.column_stack([ranges @ weights - true_range, normals, ranges[:, 0] - ranges[:, 1]])
+    J = ((error[1:] - error[0]) / np.tile(steps, 2)[:, None]).T
+    J[:, ~np.isfinite(J).all(axis=0)] = 0.0
+    return J[:, :6], J[:, 6:]
+
+
+def test_pose_jacobians_agree_with_twisting_every_pose(paper_hand, monkeypatch):
+    """The 12 twisted poses of the pose Jacobians, with the beam cast once per laser pose, against
+    every pose twisted and cast (their first version): the same finite differences but for
+    round-off, amplified by the steps' 1e-5 (relative 1e-9 of the largest entry), on a rig and at
+    an aiming of the hand (its encoder and calibration terms)."""
+    from graspopt.vision import cross
+
+    calls = []
+    fast = cross._pose_jacobians
+
+    def both(*args):
+        calls.append((fast(*args), _pose_jacobians_by_twisting_every_pose(*args)))
+        return calls[-1][0]
+
+    monkeypatch.setattr(cross, "_pose_jacobians", both)
+    box = load_object("box")
+    laser, cam = rig_poses(np.array([0.03, 0.004, -0.006]), np.array([-1.0, 0.3, 0.2]), 0.05, 0.03)
+    assert measure_cross(box, laser, cam, errors=SensorErrors(), rng=0).valid
+    held, centre = held_box(paper_hand)
+    direction = np.array([-0.95, -0.25, -0.2]) / np.linalg.norm([-0.95, -0.25, -0.2])
+    start = centre + np.array([0.2, 0.05, 0.05])
+    target = RayCaster(held).first_hits(start[None], direction[None])[0][0]
+    q, ok, why = aim_sensors(paper_hand, target, held)
+    assert ok, why
+    assert measure_with_hand(paper_hand, q, held, rng=1).valid
+    assert len(calls) == 2
+    for fast_pair, reference_pair in calls:
+        for J, reference in zip(fast_pair, reference_pair, strict=True):
+            assert np.abs(reference).max() > 0.01
+            np.testing.assert_allclose(J, reference, rtol=0, atol=1e-9 * np.abs(reference).max())
+
+
+@pytest.mark.parametrize("name", ["paper", "allegro"])
+def test_hand_occluders_are_closed_as_their_unchecked_ray_scene_assumes(name):
+    """The occluders' ray scene is built without :func:`check_mesh` (ray_caster's ``closed``): at
+    random configurations within the limits they are watertight, finite, and not empty."""
+    from graspopt import load_hand
+    from graspopt.vision import hand_occluders
+    from graspopt.vision.cross import ray_caster
+
+    hand = load_hand(name)
+    rng = np.random.default_rng(2)
+    for _ in range(3):
+        q = rng.uniform(np.maximum(hand.lower, -np.pi), np.minimum(hand.upper, np.pi))
+        occluders = hand_occluders(hand, q)
+        assert occluders.is_watertight and len(occluders.faces) > 100
+        assert np.isfinite(occluders.vertices).all()
+        assert ray_caster(occluders) is ray_caster(occluders)
+
+
+def test_aimings_reuse_what_the_grasping_fingers_do_not_change(paper_hand, monkeypatch):
+    """measure_contact's second pass (the fingertips backed off by another distance) takes the laser's
+    pointing solutions, the target's normal and the view scores from its first: the aimings it
+    yields are those of a fresh search."""
+    from graspopt.vision import aiming
+
+    box, centre = held_box(paper_hand)
+    q0 = paper_hand.neutral()
+    direction = np.array([-0.95, -0.25, -0.2]) / np.linalg.norm([-0.95, -0.25, -0.2])
+    start = centre + np.array([0.2, 0.05, 0.05])
+    target = RayCaster(box).first_hits(start[None], direction[None])[0][0]
+    options = dict(verify=False, max_checks=3)
+    memo = {}
+    # Here the fingertips backed off by 4 cm block the beam, by 2 cm they do not.
+    first = list(aiming.aimings(paper_hand, target, box, q0, standoff=0.04, _memo=memo, **options))
+    fresh = list(aiming.aimings(paper_hand, target, box, q0, standoff=0.02, **options))
+    searches = []
+    monkeypatch.setattr(aiming, "point_finger", lambda *a, **k: searches.append(a) or ([], np.inf))
+    reused = list(aiming.aimings(paper_hand, target, box, q0, standoff=0.02, _memo=memo, **options))
+    monkeypatch.setattr(aiming, "view_scores", lambda *a, **k: searches.append(a) or (None, "none"))
+    again = list(aiming.aimings(paper_hand, target, box, q0, standoff=0.02, _memo=memo, **options))
+    assert not searches and first[0][0] is None
+    assert len(reused) == len(again) == len(fresh) > 1
+    for (q_fresh, why_fresh), *others in zip(fresh, reused, again, strict=True):
+        for q, why in others:
+            assert why == why_fresh
+            if q_fresh is not None:
+                np.testing.assert_array_equal(q, q_fresh)

@@ -346,10 +346,11 @@ def aim_sensors(
         eye_grid=eye_grid,
         max_checks=max_checks,
     )
-    why = ""
-    # A grasping fingertip backed off into the beam or the view is backed off further, once.
+    why, memo = "", {}
+    # A grasping fingertip backed off into the beam or the view is backed off further, once (what
+    # does not depend on the grasping fingers found once for both, :func:`aimings`' ``_memo``).
     for backed_off in (standoff, _FURTHER * standoff):
-        q, why = next(aimings(hand, target, mesh, q0, **dict(options, standoff=backed_off)))
+        q, why = next(aimings(hand, target, mesh, q0, **dict(options, standoff=backed_off, _memo=memo)))
         if q is not None:
             return q, True, ""
         if "by the hand" not in why or standoff <= 0 or mesh is None:
@@ -374,6 +375,7 @@ def aimings(
     eye_grid=(72, 19),
     max_checks=12,
     verify=True,
+    _memo=None,
 ):
     """The aimings :func:`aim_sensors` accepts, best first: yields ``(q, "")`` for each, then
     ``(None, why the last one failed)`` once they run out (the furthest-reaching failure).
@@ -383,8 +385,12 @@ def aimings(
 
     A caller whose noisy measurement fails at one aiming re-aims at the next
     (:func:`measure_contact`). The options are :func:`aim_sensors`'; ``verify=False`` skips the
-    noise-free trial measurement (for a caller that measures each aiming anyway).
+    noise-free trial measurement (for a caller that measures each aiming anyway). ``_memo``, a dict,
+    keeps what does not depend on the grasping fingers for another call at the same target with the
+    same options (the retry with the fingertips backed off further): the laser's pointing solutions
+    (by its joint values), the target's normal, each laser posture's view scores.
     """
+    memo = {} if _memo is None else _memo
     camera = Camera.default() if camera is None else camera
     errors = SensorErrors() if errors is None else errors
     min_range = _HOUSING_STANDOFF if min_range is None else min_range
@@ -394,7 +400,16 @@ def aimings(
         q0 = back_off_fingers(hand, q0, mesh, standoff)
     # Two starts: the laser's axis passes through its bending joint, so it points at a target from
     # the target's side of the palm or across it, and the grid's best postures find both.
-    lasers, miss = point_finger(hand, q0, "laser", target, n_starts=_LASER_STARTS)
+    laser_dofs = hand.finger_dofs("laser")
+    key = ("laser", q0[laser_dofs].tobytes())
+    if key in memo:
+        angles, miss = memo[key]
+        lasers = [q0.copy() for _ in angles]
+        for q_laser, theta in zip(lasers, angles, strict=True):
+            q_laser[laser_dofs] = theta
+    else:
+        lasers, miss = point_finger(hand, q0, "laser", target, n_starts=_LASER_STARTS)
+        memo[key] = ([q_laser[laser_dofs] for q_laser in lasers], miss)
     if not lasers:
         detail = f"closest miss {miss * 1e3:.2f} mm" if np.isfinite(miss) else "it is always behind the laser"
         yield None, f"unreachable: the laser cannot point at the target within its limits ({detail})"
@@ -410,9 +425,11 @@ def aimings(
         hand_caster = ray_caster(occluders)
     check_errors = errors.only("contrast")
     normal = None
-    if mesh is not None:
+    if mesh is not None and "normal" in memo:
+        normal = memo["normal"]
+    elif mesh is not None:
         _, _, face = closest_points(mesh, target[None])
-        normal = -np.asarray(mesh.face_normals)[face[0]]  # inward
+        normal = memo["normal"] = -np.asarray(mesh.face_normals)[face[0]]  # inward
     cos_grazing = np.cos(np.radians(grazing_deg))
     # The failure reported is the one that got furthest: (stage, reason), highest stage wins.
     failure = (0, "occluded: the laser reaches the target only through the object or grazing it")
@@ -432,11 +449,14 @@ def aimings(
         if why:
             failure = max(failure, (4, why))
             continue
-        far = np.linalg.norm(target - eye_poses[:, :3, 3], axis=1) >= min_range
-        score, why = view_scores(
-            T_L, eye_poses, target, camera, margin_px, min_triangulation_deg, normal, grazing_deg
-        )
-        score = np.where(far, score, -np.inf)
+        key = ("scores", T_L.tobytes())
+        if key not in memo:
+            far = np.linalg.norm(target - eye_poses[:, :3, 3], axis=1) >= min_range
+            score, why = view_scores(
+                T_L, eye_poses, target, camera, margin_px, min_triangulation_deg, normal, grazing_deg
+            )
+            memo[key] = np.where(far, score, -np.inf), why
+        score, why = memo[key]
         if why or not np.isfinite(score).any():
             why = why or (
                 f"too_close: every camera posture that sees the target is within "
@@ -501,10 +521,12 @@ def measure_contact(
     q0 = hand.neutral() if q0 is None else hand.check_q(q0)
     errors = SensorErrors() if errors is None else errors
     standoff = aim_options.pop("standoff", 0.02)
-    why, tried = "", 0
-    # A grasping fingertip backed off into the beam or the view is backed off further, once.
+    why, tried, memo = "", 0, {}
+    # A grasping fingertip backed off into the beam or the view is backed off further, once (what
+    # does not depend on the grasping fingers found once for both, ``memo``).
     for backed_off in (standoff, _FURTHER * standoff):
         options = dict(aim_options, camera=camera, errors=errors, verify=False, standoff=backed_off)
+        options["_memo"] = memo
         for q, why in aimings(hand, target, mesh, q0, **options):
             if q is None:
                 break
@@ -569,14 +591,16 @@ def back_off_fingers(hand, q, mesh, standoff: float = 0.02) -> np.ndarray:
         (down + side) / np.maximum(np.linalg.norm(down + side, axis=1, keepdims=True), 1e-12)
         for side in (sideways, -sideways)
     ]
-    moves = [(d, step) for step in (standoff, standoff / 2) for d in (down, palm_down, outward, *slanted)]
-    for i in np.flatnonzero(pending):
+    touching = np.flatnonzero(pending)
+    directions = np.stack([down, palm_down, outward, *slanted] * 2, axis=1)[touching]  # (t, 10, 3)
+    steps = np.repeat([standoff, standoff / 2], 5)
+    goals = tips[touching, None] + steps[:, None] * directions
+    # The tip must leave the surface, not slide along it (nor into the object): one query for every
+    # candidate goal of every touching finger, then per finger the first clear one it reaches.
+    clearances = closest_points(mesh, goals.reshape(-1, 3))[1].reshape(goals.shape[:2])
+    for i, finger_goals, clearance in zip(touching, goals, clearances, strict=True):
         name = fingers[i]
-        goals = np.array([tips[i] + step * direction[i] for direction, step in moves])
-        # The tip must leave the surface, not slide along it (nor into the object): one query for
-        # every candidate goal, then the first clear one the finger reaches.
-        clearance = closest_points(mesh, goals)[1]
-        for goal, (_, step), gap in zip(goals, moves, clearance, strict=True):
+        for goal, step, gap in zip(finger_goals, steps, clearance, strict=True):
             if gap < radii[i] + 0.4 * step:
                 continue
             q_try = move_tip(hand, q, name, goal)
