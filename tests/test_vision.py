@@ -1167,14 +1167,14 @@ def test_pointing_with_the_hands_kinematics_agrees(paper_hand, monkeypatch):
 
 def _pose_jacobians_by_twisting_every_pose(caster, rays, which, T_L, T_C, fits, weights, selections):
     """The pose Jacobians as first written: all 13 poses twisted (zero twists too), einsum throughout."""
-    from graspopt.vision.cross import _twisted
+    from graspopt.vision.camera import twisted_pose
 
     steps = np.array([1e-6] * 3 + [1e-5] * 3)
     twists = np.zeros((13, 2, 6))
     for j in range(6):
         twists[1 + j, 0, j] = twists[7 + j, 1, j] = steps[j]
-    T_Ls = np.array([_twisted(T_L, t[0]) for t in twists])
-    T_Cs = np.array([_twisted(T_C, t[1]) for t in twists])
+    T_Ls = np.array([twisted_pose(T_L, t[0]) for t in twists])
+    T_Cs = np.array([twisted_pose(T_C, t[1]) for t in twists])
     o, R_L, c, R_C = T_Ls[:, :3, 3], T_Ls[:, :3, :3], T_Cs[:, :3, 3], T_Cs[:, :3, :3]
     d = np.einsum("bij,kj->bki", R_C, rays)
     n_plane = np.where((which == 0)[None, :, None], R_L[:, None, :, 1], R_L[:, None, :, 0])
@@ -1281,3 +1281,24 @@ def test_aimings_reuse_what_the_grasping_fingers_do_not_change(paper_hand, monke
             assert why == why_fresh
             if q_fresh is not None:
                 np.testing.assert_array_equal(q, q_fresh)
+
+
+def test_twisted_pose_is_the_exponential_of_the_twist():
+    """The one twist of a sensor pose (calibration and encoder errors, the pose Jacobians, the stripe
+    ends) against scipy's rotation vector, and a quarter turn about z with a known answer."""
+    from scipy.spatial.transform import Rotation
+
+    from graspopt.vision.camera import twisted_pose
+
+    rng = np.random.default_rng(3)
+    T = np.eye(4)
+    T[:3, :3], T[:3, 3] = Rotation.random(random_state=4).as_matrix(), [0.1, -0.2, 0.3]
+    for twist in rng.normal(scale=[1e-3] * 3 + [0.5] * 3, size=(20, 6)):
+        moved = twisted_pose(T, twist)
+        np.testing.assert_allclose(
+            moved[:3, :3], Rotation.from_rotvec(twist[3:]).as_matrix() @ T[:3, :3], atol=1e-14
+        )
+        np.testing.assert_allclose(moved[:3, 3], T[:3, 3] + twist[:3], atol=1e-15)
+    quarter = twisted_pose(np.eye(4), [0, 0, 0, 0, 0, np.pi / 2])
+    np.testing.assert_allclose(quarter[:3, :3] @ [1.0, 0, 0], [0, 1.0, 0], atol=1e-15)
+    np.testing.assert_array_equal(twisted_pose(T, np.zeros(6)), T)

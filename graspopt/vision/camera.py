@@ -32,6 +32,22 @@ def as_pose(pose, field: str = "pose") -> np.ndarray:
     return T
 
 
+def twisted_pose(T, twist) -> np.ndarray:
+    """``T`` (4, 4) moved by the world-frame twist ``(v, omega)`` (6,) about its own origin: rotated by
+    ``exp([omega]x)`` (Rodrigues) and translated by ``v`` (a sensor pose's calibration error)."""
+    w = np.asarray(twist[3:], dtype=float)
+    angle = math.sqrt(w @ w)
+    R = np.eye(3)
+    if angle > 0:  # Rodrigues
+        k = w / angle
+        K = np.array([[0.0, -k[2], k[1]], [k[2], 0.0, -k[0]], [-k[1], k[0], 0.0]])
+        R = R + math.sin(angle) * K + (1.0 - math.cos(angle)) * K @ K
+    out = T.copy()
+    out[:3, :3] = R @ T[:3, :3]
+    out[:3, 3] = T[:3, 3] + twist[:3]
+    return out
+
+
 def look_at(eye, target, up=(0.0, 0.0, 1.0)) -> np.ndarray:
     """Pose (4, 4) at ``eye`` whose +z axis points at ``target``, x axis horizontal w.r.t. ``up``.
 

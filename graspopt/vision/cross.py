@@ -50,7 +50,7 @@ import numpy as np
 from .._validate import as_count, as_real
 from ..errors import GraspError
 from ..objects import check_mesh
-from .camera import Camera, as_pose
+from .camera import Camera, as_pose, twisted_pose
 from .sensor_errors import SensorErrors
 
 # Most rays simulated on each side of the crossing, per stripe (about one per image pixel).
@@ -430,21 +430,6 @@ def _cast(casters, origins, directions):
     return points, distance, source, normals
 
 
-def _twisted(T, twist):
-    """``T`` moved by the small world-frame twist ``(v, omega)`` (6,) about its own origin."""
-    w = np.asarray(twist[3:], dtype=float)
-    angle = math.sqrt(w @ w)
-    R = np.eye(3)
-    if angle > 0:  # Rodrigues
-        k = w / angle
-        K = np.array([[0.0, -k[2], k[1]], [k[2], 0.0, -k[0]], [-k[1], k[0], 0.0]])
-        R = R + math.sin(angle) * K + (1.0 - math.cos(angle)) * K @ K
-    out = T.copy()
-    out[:3, :3] = R @ T[:3, :3]
-    out[:3, 3] = T[:3, 3] + twist[:3]
-    return out
-
-
 def _estimate(pixels, sigma, which, k_centre, T_L, T_C, camera, gates):
     """Range and inward normal from stripe pixels, triangulated with the (believed) poses ``T_L, T_C``.
 
@@ -640,7 +625,7 @@ def measure_cross(
     if terms["calibration"] is not None and errors.calibration_mm + errors.calibration_deg > 0:
         cal_L, cal_C = terms["calibration"]
         draw = gen.normal(size=cal_L.shape[1])
-        act_L, act_C = _twisted(act_L, cal_L @ draw), _twisted(act_C, cal_C @ draw)
+        act_L, act_C = twisted_pose(act_L, cal_L @ draw), twisted_pose(act_C, cal_C @ draw)
     gates = (
         window,
         _CREASE_RMS * window * math.tan(math.radians(crease_deg)),
@@ -816,8 +801,8 @@ def _pose_jacobians(caster, rays, which, T_L, T_C, fits, weights, selections):
     ``rays`` (k, 3): the camera-frame rays of the stripe pixels; ``which`` (k,) their stripe.
     """
     # The unmoved poses, then the laser's 6 twists (camera unmoved), then the camera's 6.
-    moved_L = [_twisted(T_L, twist) for twist in _TWISTS]
-    moved_C = [_twisted(T_C, twist) for twist in _TWISTS]
+    moved_L = [twisted_pose(T_L, twist) for twist in _TWISTS]
+    moved_C = [twisted_pose(T_C, twist) for twist in _TWISTS]
     T_Ls = np.array([T_L, *moved_L, *[T_L] * 6])
     T_Cs = np.array([T_C, *[T_C] * 6, *moved_C])
     n = len(T_Ls)

@@ -35,22 +35,12 @@ import numpy as np
 
 from .._validate import as_count, as_real
 from ..errors import GraspError
-from .camera import Camera, as_pose
+from .camera import Camera, as_pose, twisted_pose
 from .cross import ray_caster, sensor_frames
 from .sensor_errors import SensorErrors
 
 # Most rays per side of the crossing in each light plane's fan.
 _MAX_FAN_RAYS = 1000
-
-
-def _twisted(T: np.ndarray, twist: np.ndarray) -> np.ndarray:
-    """``T`` moved by the small world-frame twist ``(v, omega)`` (6,) about its own origin."""
-    from scipy.spatial.transform import Rotation
-
-    out = T.copy()
-    out[:3, :3] = Rotation.from_rotvec(twist[3:]).as_matrix() @ T[:3, :3]
-    out[:3, 3] = T[:3, 3] + twist[:3]
-    return out
 
 
 def _first_hits(casters, origins, directions):
@@ -121,7 +111,7 @@ def stripe_ends(
     if errors.calibration_mm + errors.calibration_deg > 0:  # one draw per exposure, laser then camera
         sigma = np.array([errors.calibration_mm * 1e-3] * 3 + [math.radians(errors.calibration_deg)] * 3)
         draw = gen.normal(size=(2, 6)) * sigma
-        act_L, act_C = _twisted(act_L, draw[0]), _twisted(act_C, draw[1])
+        act_L, act_C = twisted_pose(act_L, draw[0]), twisted_pose(act_C, draw[1])
     scene = (caster,) if occluders is None else (caster, ray_caster(occluders))
 
     per_side, dirs, lit, source, normals = _light_fans(scene, act_L, fan_deg, camera)
