@@ -72,10 +72,10 @@ CARRIAGE_MASS = 0.030  # carriage with the bending motor
 # The sensing finger's fixed proximal part: ring to bending joint (the paper gives no dimension).
 # Level with the held object the sensors measure its sides, the contacts; they cannot see a top
 # face above their bending joints (the library box held on its 60 mm side: top face 119 mm, joints
-# at 112-116 mm, so a posture scan leaves its height free). Taller masts trade one for the other:
-# at 0.150 only the exact scan fixes the box's height, at 0.160 and 0.170 every noisy scan does too,
-# while the sensor measures 74, 72 and 68 % of the contacts of the no-vision grasps on random objects
-# 000-009 instead of 80 % (``benchmarks.bench_vision``'s coverage table).
+# at 112-116 mm: its faces alone leave its height free; the stripes' ends on its top edges fix it,
+# graspopt.vision.edges). Taller masts would light the top face but cost coverage: at 0.150, 0.160
+# and 0.170 the sensor measures 74, 72 and 68 % of the contacts of the no-vision grasps on random
+# objects 000-009 instead of 80 % (``benchmarks.bench_vision``'s coverage table).
 SENSOR_MAST_HEIGHT = 0.120
 # Outward (radial) offset of the bending joint from the mast's foot: the mast leans out so that
 # the sensors look at the contacts (held about 0.1 m above the palm, up to 45 mm from its axis)
