@@ -142,14 +142,19 @@ def clear_first(evaluator: Evaluator, triples: Triples, order, classes):
     are checked.
 
     The start posture is within the workspace sampling of the IK solution, and a finger whose links
-    meet the object there mostly meets it at the solution too.
+    meet the object there mostly meets it at the solution too. A candidate sharing a contact known
+    to fail is yielded unchecked (:func:`evaluate_in_order` skips it).
     """
     deferred, current = [], None
     for b in order:
         if classes[b] != current:
             yield from deferred
             deferred, current = [], classes[b]
-        if evaluator.clear_at_start(int(triples.placement[b]), triples.contact_ids[b], triples.samples[b]):
+        k, ids = int(triples.placement[b]), triples.contact_ids[b]
+        # A candidate already known to fail is skipped where it is met: its start posture is not checked.
+        if evaluator.known_failure(k, ids) is not None or evaluator.clear_at_start(
+            k, ids, triples.samples[b]
+        ):
             yield b
         else:
             deferred.append(b)
