@@ -253,6 +253,10 @@ class Hand:
         for j in joint_ids:
             names[model.joints[j].idx_v] = model.names[j]
         self.joint_names = tuple(names)
+        # Frame ids by name, first of a name first (as model.getFrameId): looked up on every query.
+        self._frame_ids: dict[str, int] = {}
+        for i, frame in enumerate(model.frames):
+            self._frame_ids.setdefault(frame.name, i)
         self.lower = np.array(model.lowerPositionLimit, dtype=float)
         self.upper = np.array(model.upperPositionLimit, dtype=float)
         crossed = ~(self.lower <= self.upper)
@@ -412,10 +416,12 @@ class Hand:
         return limits
 
     def _frame_id(self, frame: str) -> int:
-        model = self.model
-        if not isinstance(frame, str) or not model.existFrame(frame):
-            raise GraspError(f"unknown frame {frame!r}; valid frames: {_valid(f.name for f in model.frames)}")
-        return model.getFrameId(frame)
+        frame_id = self._frame_ids.get(frame) if isinstance(frame, str) else None
+        if frame_id is None:
+            raise GraspError(
+                f"unknown frame {frame!r}; valid frames: {_valid(f.name for f in self.model.frames)}"
+            )
+        return frame_id
 
     def _check_spec(self, spec: FingerSpec) -> np.ndarray:
         """The v-indices of ``spec``'s joints, after checking they move its tip frame."""

@@ -500,3 +500,19 @@ def test_trifinger_copies_are_prefixed_and_at_120_degrees():
     steps = np.sort((angles - angles[0]) % 360)
     assert np.allclose(steps, [0, 120, 240])
     assert np.allclose(tips[:, 2], tips[0, 2]) and tips[0, 2] > 0.1
+
+
+@pytest.mark.parametrize("name", ["paper", "allegro", "trifinger"])
+def test_every_frame_pose_is_pinocchios(name):
+    """The hand's frame look-up (a name table built once) against Pinocchio's own getFrameId and
+    placement, for every frame of each shipped hand, at a random configuration."""
+    hand = load_hand(name)
+    q = hand.neutral() + 0.1 * np.random.default_rng(0).uniform(-1, 1, hand.nq)
+    q = np.clip(q, hand.lower, hand.upper)
+    data = hand.model.createData()
+    pin.framesForwardKinematics(hand.model, data, q)
+    for frame in hand.model.frames:
+        expected = data.oMf[hand.model.getFrameId(frame.name)].homogeneous
+        np.testing.assert_allclose(hand.frame_pose(q, frame.name), expected, atol=1e-12)
+    with pytest.raises(GraspError, match="unknown frame"):
+        hand.frame_pose(q, "no_such_frame")
