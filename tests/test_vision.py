@@ -951,3 +951,98 @@ def test_placed_copy_shares_its_originals_scene_and_creases():
     np.testing.assert_allclose(crease_distance(placed, points), crease_distance(plain, points), atol=1e-12)
     placed.vertices[0] += 1e-3
     assert rigid_original(placed) is None
+
+
+# --------------------------------------------------------------------------- the laser screen's fast search
+
+
+def _placed_surface(name, offset, count, seed):
+    """``count`` surface points and inward normals of object ``name`` moved to ``offset``, where the
+    paper hand's sensors look at it, and the moved mesh."""
+    mesh = load_object(name).copy()
+    mesh.apply_translation(np.asarray(offset) - mesh.centroid)
+    points, faces = trimesh.sample.sample_surface(mesh, count, seed=seed)
+    return mesh, points, -mesh.face_normals[faces]
+
+
+def _brute_force_beams(points, normals, origins, axes, grazing_deg=75.0):
+    """Every grid posture for every point: the first with the largest cosine between its beam and
+    the point, among those lighting the point's side within grazing (direct, no matrix tricks)."""
+    d = points[:, None] - origins[None]  # (n, m, 3)
+    dist = np.linalg.norm(d, axis=2)
+    cos = np.einsum("nmk,mk->nm", d, axes) / dist
+    lit = np.einsum("nmk,nk->nm", d, normals) >= np.cos(np.radians(grazing_deg)) * dist
+    cos = np.where(lit, cos, -np.inf)
+    best = cos.argmax(axis=1)
+    rows = np.arange(len(points))
+    return best, cos[rows, best], dist[rows, best]
+
+
+@pytest.mark.parametrize("min_deg", [15.0, None])
+def test_nearest_beams_by_fans_agrees_with_every_posture(paper_hand, min_deg):
+    """The laser grid's fans (beams through the bending joint) pick the same posture, cosine and
+    distance as a search of all 432 postures, on 4,000 points of two objects around the hand."""
+    from graspopt.vision.aiming import _beam_fans, _fans_of, _nearest_beams, grid_poses
+    from graspopt.vision.cross import sensor_frames
+
+    frame, _ = sensor_frames(paper_hand)
+    dofs = np.asarray(paper_hand.finger_dofs("laser"))
+    fans = _beam_fans(paper_hand, frame, dofs, (36, 12))
+    values, poses = grid_poses(paper_hand, frame, dofs, (36, 12))
+    assert fans.centres is not None  # the paper hand's laser grid is made of fans
+    fan_of = np.repeat(np.arange(36), 12)
+    np.testing.assert_allclose(
+        fans.centres[fan_of] + fans.offsets[fan_of, None] * fans.axes, poses[:, :3, 3], atol=1e-12
+    )
+    not_fans = _fans_of(values, fans.origins, fans.axes, 1)  # one group: the posture-by-posture path
+    assert not_fans.centres is None
+    min_cos = -np.inf if min_deg is None else np.cos(np.radians(min_deg))
+    checked = 0
+    for name, offset in (("random/003", (0.0, 0.0, 0.07)), ("random/011", (0.01, -0.02, 0.06))):
+        _, points, normals = _placed_surface(name, offset, 2000, seed=5)
+        best, cos, dist = _brute_force_beams(points, normals, poses[:, :3, 3], poses[:, :3, 2])
+        passing = np.isfinite(cos) & (cos >= min_cos)
+        assert passing.sum() > 200 and (min_deg is None or (~passing).sum() > 200)  # both outcomes
+        for grid in (fans, not_fans):
+            fast = _nearest_beams(points, normals, grid, 75.0, min_cos)
+            np.testing.assert_array_equal(fast[0][passing], best[passing])
+            np.testing.assert_allclose(fast[1][passing], cos[passing], rtol=0, atol=1e-12)
+            np.testing.assert_allclose(fast[2][passing], dist[passing], rtol=0, atol=1e-12)
+            assert np.isneginf(fast[1][~passing]).all() and np.isinf(fast[2][~passing]).all()
+        checked += len(points)
+    assert checked == 4000
+
+
+def test_laser_reachable_agrees_with_brute_force_screen(paper_hand):
+    """The screen (creases first, a bounded crease search, the fans' beam search) gives, point by
+    point, the verdict of the rule applied in full: the nearest of all postures within 15 degrees
+    and 15 mm, its ray reaching the point, no crease within 3.5 mm."""
+    from graspopt.vision import laser_reachable
+    from graspopt.vision.aiming import crease_distance, grid_poses
+    from graspopt.vision.cross import ray_caster, sensor_frames
+
+    frame, _ = sensor_frames(paper_hand)
+    _, poses = grid_poses(paper_hand, frame, np.asarray(paper_hand.finger_dofs("laser")), (36, 12))
+    origins, axes = poses[:, :3, 3], poses[:, :3, 2]
+    for name, offset in (("random/003", (0.0, 0.0, 0.07)), ("random/011", (0.01, -0.02, 0.06))):
+        mesh, points, normals = _placed_surface(name, offset, 2000, seed=6)
+        best, cos, dist = _brute_force_beams(points, normals, origins, axes)
+        _, hit = ray_caster(mesh).first_hits(origins[best], (points - origins[best]) / dist[:, None])
+        expected = (cos >= np.cos(np.radians(15.0))) & (dist >= 0.015) & (np.abs(hit - dist) <= 1e-3)
+        expected &= crease_distance(mesh, points) >= 3.5e-3
+        assert 100 < expected.sum() < len(points) - 100
+        np.testing.assert_array_equal(laser_reachable(paper_hand, mesh, points, normals), expected)
+
+
+def test_crease_distance_within_bounds_the_search():
+    """Asked ``within`` a distance, the crease distance is the full search's below it and inf beyond."""
+    from graspopt.vision.aiming import crease_distance
+
+    mesh = trimesh.creation.box(extents=(0.04, 0.03, 0.02))
+    points, _ = trimesh.sample.sample_surface(mesh, 500, seed=1)
+    full = crease_distance(mesh, points)
+    bounded = crease_distance(mesh, points, within=3e-3)
+    near = full < 3e-3
+    assert 50 < near.sum() < 450
+    np.testing.assert_array_equal(bounded[near], full[near])
+    assert np.isinf(bounded[~near]).all()
