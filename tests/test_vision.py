@@ -953,7 +953,7 @@ def test_placed_copy_shares_its_originals_scene_and_creases():
     assert rigid_original(placed) is None
 
 
-# --------------------------------------------------------------------------- the laser screen's fast search
+# --------------------------------------------------------------------------- the laser screen (screen)
 
 
 def _placed_surface(name, offset, count, seed):
@@ -978,45 +978,35 @@ def _brute_force_beams(points, normals, origins, axes, grazing_deg=75.0):
     return best, cos[rows, best], dist[rows, best]
 
 
-@pytest.mark.parametrize("min_deg", [15.0, None])
-def test_nearest_beams_by_fans_agrees_with_every_posture(paper_hand, min_deg):
-    """The laser grid's fans (beams through the bending joint) pick the same posture, cosine and
-    distance as a search of all 432 postures, on 4,000 points of two objects around the hand."""
-    from graspopt.vision.aiming import _beam_fans, _fans_of, _nearest_beams, grid_poses
+def test_nearest_beams_agrees_with_every_posture_directly(paper_hand):
+    """The blocked matrix-product search picks the posture, cosine and distance of a direct search
+    of all 432 postures, on 4,000 points of two objects around the hand."""
+    from graspopt.vision.aiming import _grid_beams, _nearest_beams, grid_poses
     from graspopt.vision.cross import sensor_frames
 
     frame, _ = sensor_frames(paper_hand)
     dofs = np.asarray(paper_hand.finger_dofs("laser"))
-    fans = _beam_fans(paper_hand, frame, dofs, (36, 12))
-    values, poses = grid_poses(paper_hand, frame, dofs, (36, 12))
-    assert fans.centres is not None  # the paper hand's laser grid is made of fans
-    fan_of = np.repeat(np.arange(36), 12)
-    np.testing.assert_allclose(
-        fans.centres[fan_of] + fans.offsets[fan_of, None] * fans.axes, poses[:, :3, 3], atol=1e-12
-    )
-    not_fans = _fans_of(values, fans.origins, fans.axes, 1)  # one group: the posture-by-posture path
-    assert not_fans.centres is None
-    min_cos = -np.inf if min_deg is None else np.cos(np.radians(min_deg))
-    checked = 0
+    origins, axes = _grid_beams(paper_hand, frame, dofs, (36, 12))
+    _, poses = grid_poses(paper_hand, frame, dofs, (36, 12))
+    np.testing.assert_array_equal(origins, poses[:, :3, 3])
+    np.testing.assert_array_equal(axes, poses[:, :3, 2])
     for name, offset in (("random/003", (0.0, 0.0, 0.07)), ("random/011", (0.01, -0.02, 0.06))):
         _, points, normals = _placed_surface(name, offset, 2000, seed=5)
-        best, cos, dist = _brute_force_beams(points, normals, poses[:, :3, 3], poses[:, :3, 2])
-        passing = np.isfinite(cos) & (cos >= min_cos)
-        assert passing.sum() > 200 and (min_deg is None or (~passing).sum() > 200)  # both outcomes
-        for grid in (fans, not_fans):
-            fast = _nearest_beams(points, normals, grid, 75.0, min_cos)
-            np.testing.assert_array_equal(fast[0][passing], best[passing])
-            np.testing.assert_allclose(fast[1][passing], cos[passing], rtol=0, atol=1e-12)
-            np.testing.assert_allclose(fast[2][passing], dist[passing], rtol=0, atol=1e-12)
-            assert np.isneginf(fast[1][~passing]).all() and np.isinf(fast[2][~passing]).all()
-        checked += len(points)
-    assert checked == 4000
+        best, cos, dist = _brute_force_beams(points, normals, origins, axes)
+        lit = np.isfinite(cos)
+        assert 500 < lit.sum() and (cos[lit] < np.cos(np.radians(15.0))).sum() > 100
+        found = _nearest_beams(points, normals, origins, axes, 75.0)
+        np.testing.assert_array_equal(found[0][lit], best[lit])
+        np.testing.assert_allclose(found[1][lit], cos[lit], rtol=0, atol=1e-12)
+        np.testing.assert_allclose(found[2][lit], dist[lit], rtol=0, atol=1e-12)
+        assert np.isneginf(found[1][~lit]).all()
 
 
 def test_laser_reachable_agrees_with_brute_force_screen(paper_hand):
-    """The screen (creases first, a bounded crease search, the fans' beam search) gives, point by
-    point, the verdict of the rule applied in full: the nearest of all postures within 15 degrees
-    and 15 mm, its ray reaching the point, no crease within 3.5 mm."""
+    """The screen (creases first by a bounded search, then the beam search on the points clear of
+    them, then the ray cast) gives, point by point, the verdict of the rule applied in full to every
+    point: the nearest of all postures within 15 degrees and 15 mm, its ray reaching the point, no
+    crease within 3.5 mm."""
     from graspopt.vision import laser_reachable
     from graspopt.vision.aiming import crease_distance, grid_poses
     from graspopt.vision.cross import ray_caster, sensor_frames

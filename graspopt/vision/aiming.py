@@ -18,7 +18,6 @@ its beam that way; the eyed finger is placed by a search over its joint grid ins
 from __future__ import annotations
 
 import weakref
-from typing import NamedTuple
 
 import numpy as np
 
@@ -696,7 +695,7 @@ def laser_reachable(
     normals = np.asarray(normals, dtype=float)
     min_range = max(min_range, _HOUSING_STANDOFF)
     laser_frame, _ = sensor_frames(hand)
-    fans = _beam_fans(hand, laser_frame, np.asarray(hand.finger_dofs("laser")), grid)
+    origins, axes = _grid_beams(hand, laser_frame, np.asarray(hand.finger_dofs("laser")), grid)
     ok = np.ones(len(points), dtype=bool)
     if crease_clearance > 0:
         # Asked only whether a crease lies within the clearance (a bounded search), with slack so
@@ -705,206 +704,64 @@ def laser_reachable(
         ok = near >= crease_clearance
     idx = np.flatnonzero(ok)
     min_cos = np.cos(np.radians(max_miss_deg))
-    best, best_cos, best_dist = _nearest_beams(points[idx], normals[idx], fans, grazing_deg, min_cos)
+    best, best_cos, best_dist = _nearest_beams(points[idx], normals[idx], origins, axes, grazing_deg)
     aimed = (best_cos >= min_cos) & (best_dist >= min_range)
     ok[idx[~aimed]] = False
     idx, best, best_dist = idx[aimed], best[aimed], best_dist[aimed]
     if len(idx):
-        origins = fans.origins[best]
-        _, hit_distance = ray_caster(mesh).first_hits(origins, (points[idx] - origins) / best_dist[:, None])
+        start = origins[best]
+        _, hit_distance = ray_caster(mesh).first_hits(start, (points[idx] - start) / best_dist[:, None])
         ok[idx] = np.abs(hit_distance - best_dist) <= 1e-3
     return ok
 
 
-class _BeamFans(NamedTuple):
-    """A laser grid's beams, the postures of each ring angle a *fan*: beams in one plane through one
-    point (where the beam crosses the bending joint's axis) at even angular steps, their origins one
-    distance along them from it, consecutive in ``origins`` (:func:`_beam_fans`)."""
-
-    origins: np.ndarray  # (m, 3) the beams' origins (the laser frame's), contiguous
-    axes: np.ndarray  # (m, 3) their unit directions, contiguous
-    per_fan: int  # beams per fan
-    centres: np.ndarray | None  # (f, 3) the point each fan's beams pass through; None: not fans
-    offsets: np.ndarray | None  # (f,) each fan's (o - c) . z, the same for its beams
-    bases: np.ndarray | None  # (f, 2, 3) orthonormal basis of each fan's plane, the first its first beam
-    steps: np.ndarray | None  # (f,) angle between a fan's consecutive beams, radians
-    turns: np.ndarray | None  # (f, per_fan, 2) cosine and sine of each beam's angle from its fan's first
-
-
-# Largest distance (metres) from a fan's centre to its beams, spread of its origins' offsets along
-# them, and error of its beams' directions (sines) for a grid to count as fans.
-_FAN_TOLERANCE = 1e-12
-_FANS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
-
-
-def _beam_fans(hand, frame: str, dofs, grid) -> _BeamFans:
-    """The laser's (ring, bend) grid of :func:`grid_poses` as :class:`_BeamFans`, cached with it.
-
-    A laser whose beam crosses its bending joint's axis sweeps, at each ring angle, a fan of beams
-    through that crossing, evenly spaced when its bends are; the centre is the lines' least squares
-    meeting point. A grid that is not made of fans (to ``_FAN_TOLERANCE``) has ``centres`` None and
-    is searched posture by posture.
-    """
-    values, poses = grid_poses(hand, frame, dofs, grid)
-    tables = _FANS.setdefault(hand, {})
+def _grid_beams(hand, frame: str, dofs, grid):
+    """The origins and directions ``(m, 3)`` of the laser's beams on :func:`grid_poses`'s grid, as
+    contiguous arrays (a matrix product with the poses' strided columns is several times slower),
+    cached with the poses."""
+    _, poses = grid_poses(hand, frame, dofs, grid)
+    tables = _GRID_BEAMS.setdefault(hand, {})
     cached = tables.get(id(poses))
-    if cached is not None and cached[0] is poses:
-        return cached[1]
-    origins, axes = np.ascontiguousarray(poses[:, :3, 3]), np.ascontiguousarray(poses[:, :3, 2])
-    tables[id(poses)] = (poses, _fans_of(values, origins, axes, int(grid[1])))
-    return tables[id(poses)][1]
+    if cached is None or cached[0] is not poses:
+        beams = np.ascontiguousarray(poses[:, :3, 3]), np.ascontiguousarray(poses[:, :3, 2])
+        cached = tables[id(poses)] = (poses, *beams)
+    return cached[1], cached[2]
 
 
-def _fans_of(values, origins, axes, per_fan: int) -> _BeamFans:
-    """:func:`_beam_fans` of a grid's joint values ``(m, 2)`` and beams ``(m, 3)``."""
-    not_fans = _BeamFans(origins, axes, len(origins), None, None, None, None, None)
-    if per_fan < 2 or len(values) % per_fan or (np.ptp(values[:, 0].reshape(-1, per_fan), axis=1) != 0).any():
-        return not_fans
-    o, z = origins.reshape(-1, per_fan, 3), axes.reshape(-1, per_fan, 3)
-    off_line = np.eye(3) - z[..., :, None] * z[..., None, :]  # (f, b, 3, 3): I - z z^T
-    system = off_line.sum(axis=1)
-    if not (np.linalg.cond(system) < 1e8).all():  # parallel beams: no centre
-        return not_fans
-    centres = np.linalg.solve(system, np.einsum("fbij,fbj->fi", off_line, o)[..., None])[..., 0]
-    miss = np.linalg.norm(np.einsum("fbij,fbj->fbi", off_line, centres[:, None] - o), axis=2)
-    along = np.einsum("fbk,fbk->fb", o - centres[:, None], z)
-    first = z[:, 0]
-    second = z[:, 1] - np.einsum("fk,fk->f", z[:, 1], first)[:, None] * first
-    second /= np.maximum(np.linalg.norm(second, axis=1), 1e-300)[:, None]
-    bases = np.stack([first, second], axis=1)
-    angles = np.unwrap(np.arctan2(np.einsum("fbk,fk->fb", z, second), np.einsum("fbk,fk->fb", z, first)))
-    steps = angles[:, 1]
-    turned = steps[:, None] * np.arange(per_fan)
-    turns = np.stack([np.cos(turned), np.sin(turned)], axis=2)
-    rebuilt = np.einsum("fbi,fik->fbk", turns, bases)
-    if (
-        max(miss.max(), np.ptp(along, axis=1).max(), np.abs(rebuilt - z).max()) > _FAN_TOLERANCE
-        or not ((steps > 0) & (steps * (per_fan - 1) < 2 * np.pi)).all()
-    ):
-        return not_fans
-    return _BeamFans(origins, axes, per_fan, centres, along[:, 0], bases, steps, turns)
+_GRID_BEAMS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 
 
-def _nearest_beams(points, normals, fans: _BeamFans, grazing_deg: float, min_cos: float = -np.inf):
-    """For each point ``(n, 3)``, the laser posture of ``fans`` whose beam passes nearest it by angle,
-    among those lighting it from its lit side within ``grazing_deg``, when that angle's cosine is at
-    least ``min_cos``.
-
-    With ``u = p - c`` from a fan's centre and a beam's origin ``s`` along its direction ``z``, the
-    beam passes the point at
-
-    .. math::  \\cos\\phi = \\frac{w - s}{\\sqrt{|u|^2 - 2 s w + s^2}}, \\qquad w = u \\cdot z
-               = a_1 \\cos\\beta + a_2 \\sin\\beta,
-
-    (``a`` the coordinates of ``u`` in the fan's plane, ``beta`` the beam's angle in it), which rises
-    with ``w`` wherever ``|u| > |s|`` (its derivative's numerator is ``|u|^2 - s w``): the fan's
-    nearest beam is the one at the angle nearest ``u``'s, a neighbour of ``atan2(a_2, a_1)`` among the
-    even steps or an end of the fan. Where that beam does not light the point (or ``|u| <= |s|``),
-    a fan that might still beat the point's best (by that beam's cosine) and light it
-    (:func:`_may_light`) is searched beam by beam. Ties go to the first posture, as a search of the
-    whole grid would. All of it is arithmetic on ``(n, fans)`` arrays.
-
-    Returns ``best (n,) int``, the cosine of that angle ``(n,)`` (``-inf`` where no posture lights
-    the point within ``min_cos``) and the distance from that posture ``(n,)`` (``inf`` there).
-    """
-    cos_grazing = np.cos(np.radians(grazing_deg))
-    if fans.centres is None:
-        best, best_cos, best_dist = _all_beams(points, normals, fans.origins, fans.axes, cos_grazing)
-    else:
-        best, best_cos, best_dist = _fan_search(points, normals, fans, cos_grazing, min_cos)
-    missed = np.isneginf(best_cos) | ~(best_cos >= min_cos)
-    best_cos[missed], best_dist[missed] = -np.inf, np.inf
-    return best, best_cos, best_dist
-
-
-def _fan_search(points, normals, fans: _BeamFans, cos_grazing: float, min_cos: float):
-    """:func:`_nearest_beams` on a grid of fans: ``(best, cosine, distance)``, each ``(n,)``."""
-    n, per_fan = len(points), fans.per_fan
-    centres, e1, e2, s = fans.centres, fans.bases[:, 0], fans.bases[:, 1], fans.offsets
-    # The (n, f) coordinates of u = p - c, and of the normals, in each fan's plane.
-    a1, a2 = points @ e1.T - (centres * e1).sum(axis=1), points @ e2.T - (centres * e2).sum(axis=1)
-    u2 = (points**2).sum(axis=1)[:, None] - 2.0 * points @ centres.T + (centres**2).sum(axis=1)
-    u_nu = (points * normals).sum(axis=1)[:, None] - normals @ centres.T
-    nu1, nu2 = normals @ e1.T, normals @ e2.T
-    cos_turn, sin_turn = fans.turns[..., 0].ravel(), fans.turns[..., 1].ravel()
-    first_beam = np.arange(len(centres)) * per_fan
-
-    # Each fan's beam nearest u by angle: the nearest step within the fan, else the nearer end.
-    angle = np.mod(np.arctan2(a2, a1), 2 * np.pi)
-    end = fans.steps * (per_fan - 1)
-    past = np.where(angle - end < 2 * np.pi - angle, per_fan - 1, 0)
-    bend = np.where(angle <= end, np.minimum(np.rint(angle / fans.steps), per_fan - 1), past)
-    beam = first_beam + bend.astype(int)  # (n, f)
-    cos_top, sin_top = np.take(cos_turn, beam), np.take(sin_turn, beam)
-    fan_cos, top_cos, fan_dist = _fan_beam(a1, a2, u2, u_nu, nu1, nu2, s, cos_top, sin_top, cos_grazing)
-    rising = u2 > s**2 * (1 + 1e-9) + 1e-15
-    fan_cos[~rising] = -np.inf
-    floor = np.maximum(fan_cos.max(axis=1), min_cos)
-    search = np.isneginf(fan_cos) & (np.where(rising, top_cos, 1.0) >= floor[:, None] - 1e-7)
-    search &= _may_light(u_nu, u2, normals, s, cos_grazing)
-    pair_point, pair_fan = np.nonzero(search)
-    if len(pair_point):
-        every = pair_fan[:, None] * per_fan + np.arange(per_fan)  # (k, per_fan)
-        pair = (pair_point, pair_fan)
-        lit_cos, _, dist = _fan_beam(
-            *(x[pair][:, None] for x in (a1, a2, u2, u_nu, nu1, nu2)),
-            s[pair_fan][:, None],
-            cos_turn[every],
-            sin_turn[every],
-            cos_grazing,
-        )
-        first = np.argmax(lit_cos, axis=1)
-        rows = np.arange(len(pair_point))
-        fan_cos[pair], fan_dist[pair] = lit_cos[rows, first], dist[rows, first]
-        beam[pair] = every[rows, first]
-    column = np.argmax(fan_cos, axis=1)
-    rows = np.arange(n)
-    return beam[rows, column], fan_cos[rows, column], fan_dist[rows, column]
-
-
-def _fan_beam(a1, a2, u2, u_nu, nu1, nu2, s, cos_turn, sin_turn, cos_grazing: float):
-    """The beam at angle ``(cos_turn, sin_turn)`` of a fan, for a point at ``u`` from its centre
-    (``a1, a2`` in its plane, ``u2 = |u|^2``, ``u_nu = u . nu`` and the normal's ``nu1, nu2``), all
-    broadcast: the cosine of :func:`_nearest_beams` where the beam lights the point's side within
-    grazing (``-inf`` elsewhere), the cosine everywhere, and the distance from the beam's origin."""
-    w = a1 * cos_turn + a2 * sin_turn
-    dist = np.sqrt(np.maximum(u2 - 2.0 * s * w + s**2, 0.0))
-    cos_miss = (w - s) / np.maximum(dist, 1e-12)
-    into = u_nu - s * (nu1 * cos_turn + nu2 * sin_turn)
-    return np.where(into >= cos_grazing * dist, cos_miss, -np.inf), cos_miss, dist
-
-
-def _may_light(u_nu, u2, normals, offsets, cos_grazing: float) -> np.ndarray:
-    """Whether some beam of each fan ``(n, f) bool`` may meet each point on its lit side within
-    grazing, ``(p - o) . nu >= cos_g |p - o|``, given ``u . nu`` and ``|u|^2`` for ``u = p - c``:
-    with ``o = c + s z``, ``(p - o) . nu <= u . nu + |s| |nu|`` and ``|u| - |s| <= |p - o| <= |u| + |s|``
-    (a bound, never a wrong exclusion)."""
-    reach = np.abs(offsets)
-    into = u_nu + reach * np.linalg.norm(normals, axis=1)[:, None]
-    u_norm = np.sqrt(np.maximum(u2, 0.0))
-    shortest = u_norm - reach if cos_grazing >= 0 else u_norm + reach
-    return into + 1e-9 >= cos_grazing * shortest
-
-
-# Points per block of :func:`_all_beams`: its (block, m) temporaries stay within the CPU's cache
+# Points per block of :func:`_nearest_beams`: its (block, m) temporaries stay within the CPU's cache
 # (and below the allocator's threshold for fresh pages) instead of streaming megabytes per product.
 _BEAM_BLOCK = 64
 
 
-def _all_beams(points, normals, origins, axes, cos_grazing: float):
-    """:func:`_nearest_beams` over every posture (a grid not made of fans): ``(best, cosine, distance)``."""
+def _nearest_beams(points, normals, origins, axes, grazing_deg):
+    """For each point ``(n, 3)``, the laser posture (of ``origins, axes (m, 3)``) whose beam passes
+    nearest it by angle, among those lighting it from its lit side within ``grazing_deg``.
+
+    Returns ``best (n,) int``, the cosine of that angle ``(n,)`` (``-inf`` where no posture lights
+    the point) and the distance from that posture ``(n,)``.
+    """
     n = len(points)
     best, best_cos, best_dist = np.zeros(n, dtype=int), np.empty(n), np.empty(n)
     o2 = (origins**2).sum(axis=1)[None]
     oa = (origins * axes).sum(axis=1)[None]
+    cos_grazing = np.cos(np.radians(grazing_deg))
     for start in range(0, n, _BEAM_BLOCK):
         p, nrm = points[start : start + _BEAM_BLOCK], normals[start : start + _BEAM_BLOCK]
         # The (k, m) products of d = p - o with the axes, the normals and itself, as matrix products.
-        dist = np.sqrt(np.maximum((p**2).sum(axis=1)[:, None] + o2 - 2.0 * p @ origins.T, 0.0))
-        cos_miss = (p @ axes.T - oa) / np.maximum(dist, 1e-12)
+        # In place where a temporary would do (the same operations in the same order).
+        dist = (p**2).sum(axis=1)[:, None] + o2
+        dist -= 2.0 * p @ origins.T
+        np.sqrt(np.maximum(dist, 0.0, out=dist), out=dist)
+        cos_miss = p @ axes.T
+        cos_miss -= oa
+        cos_miss /= np.maximum(dist, 1e-12)
         # Only postures from which the beam meets the surface on its lit side, off grazing, count.
-        into = (p * nrm).sum(axis=1)[:, None] - nrm @ origins.T
-        cos_miss = np.where(into >= cos_grazing * dist, cos_miss, -np.inf)
+        into = nrm @ origins.T
+        np.subtract((p * nrm).sum(axis=1)[:, None], into, out=into)
+        np.copyto(cos_miss, -np.inf, where=~(into >= cos_grazing * dist))
         k = np.argmax(cos_miss, axis=1)
         rows = np.arange(len(p))
         block = slice(start, start + len(p))
