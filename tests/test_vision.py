@@ -1036,3 +1036,35 @@ def test_crease_distance_within_bounds_the_search():
     assert 50 < near.sum() < 450
     np.testing.assert_array_equal(bounded[near], full[near])
     assert np.isinf(bounded[~near]).all()
+
+
+def test_vision_surface_asks_reach_only_where_kept_and_keeps_what_the_full_tiers_give(paper_hand):
+    """With vision, each finger's reach is asked only of the contacts whose tiers are kept: those
+    keep exactly the tiers, nearest samples and alignments of reach_tiers on every contact, and
+    every contact some finger faces in those full tiers is kept unless the laser cannot light it."""
+    from collections import Counter
+
+    from graspopt.planner import candidates as C
+    from graspopt.planner.search import _planning_input
+    from graspopt.vision import laser_reachable, placed_copy
+
+    mesh, _, ws, _ = _planning_input(paper_hand, load_object("random/004"), 2000, {})
+    poses = C.placements(mesh, ws, 8)[:4]
+    placed = [placed_copy(mesh, pose) for pose in poses]
+    surfaces, _ = C.placement_surfaces(
+        mesh, poses, ws, paper_hand, 1500, np.random.default_rng(1), placed, Counter()
+    )
+    assert surfaces
+    for k, surface in surfaces.items():
+        full = C.reach_tiers(ws, paper_hand, surface.points, surface.normals)
+        kept = (surface.tiers > C.UNREACHABLE).any(axis=0)
+        assert kept.sum() >= C._MIN_POINTS_PER_FINGER
+        np.testing.assert_array_equal(surface.tiers[:, kept], full.tiers[:, kept])
+        np.testing.assert_array_equal(surface.nearest[:, kept], full.nearest[:, kept])
+        np.testing.assert_array_equal(surface.alignment[:, kept], full.alignment[:, kept])
+        np.testing.assert_array_equal(surface.rim[:, kept], full.rim[:, kept])
+        faced = (full.tiers == C.FACING).any(axis=0)
+        dropped = faced & ~kept
+        points, normals = surface.points[dropped], surface.normals[dropped]
+        lit = laser_reachable(paper_hand, placed[k], points, normals, min_range=C._LASER_MIN_RANGE)
+        assert dropped.any() and not lit.any()

@@ -111,7 +111,7 @@ class Surface(NamedTuple):
         )
 
 
-def reach_tiers(ws, hand, points, normals, mark_rim: bool = True) -> Surface:
+def reach_tiers(ws, hand, points, normals) -> Surface:
     """How well each finger reaches each contact: tiers, start postures and the workspace's rim.
 
     A finger *reaches* a contact when the fingertip centre it needs, ``r - rho a``, lies within
@@ -119,8 +119,8 @@ def reach_tiers(ws, hand, points, normals, mark_rim: bool = True) -> Surface:
     the *front* of the fingertip when the posture reaching it points the tip along the normal,
     or the distal link meets the object first (``FRONT``); and the finger *faces* it when it
     also pushes from its own side of the hand (``FACING``). Faced contacts whose target lies at
-    the rim of the finger's workspace (:meth:`Workspace.at_rim`), where IK often fails, are marked;
-    with ``mark_rim=False`` that is left to :func:`_mark_rim` (for the contacts a screen keeps).
+    the rim of the finger's workspace (:meth:`Workspace.at_rim`), where IK often fails, are marked
+    (:func:`_mark_rim`).
     """
     reach_tol = max(1.0 * ws.spacing, 0.002)
     shape = (len(ws.fingers), len(points))
@@ -138,7 +138,7 @@ def reach_tiers(ws, hand, points, normals, mark_rim: bool = True) -> Surface:
         tiers[i, front] = FRONT
         tiers[i, facing] = FACING
     surface = Surface(points, normals, tiers, nearest, alignment, rim)
-    return _mark_rim(ws, hand, surface) if mark_rim else surface
+    return _mark_rim(ws, hand, surface)
 
 
 def _mark_rim(ws, hand, surface: Surface) -> Surface:
@@ -150,6 +150,31 @@ def _mark_rim(ws, hand, surface: Surface) -> Surface:
         targets = surface.points[facing] - hand.fingers[name].tip_radius * surface.normals[facing]
         rim[i, facing] = ws.at_rim(i, targets, _RIM_NEIGHBOURS, _RIM_OFFSET)
     return surface._replace(rim=rim)
+
+
+def _reach_some(ws, hand, surface: Surface, asked, faces_inward) -> Surface:
+    """``surface`` with the tiers, nearest samples and alignments of :func:`reach_tiers` filled in
+    for the (finger, contact) pairs ``asked (n_fingers, n) bool``, the others left as they are.
+
+    ``faces_inward (n_fingers, n)`` is each contact's ``normal . inward >= _FACING_COSINE`` for each
+    finger. A contact's reach by a finger is its own k-d query, so asking it for some contacts
+    at a time gives what :func:`reach_tiers` gives for all at once.
+    """
+    reach_tol = max(1.0 * ws.spacing, 0.002)
+    tiers, nearest, alignment = surface.tiers.copy(), surface.nearest.copy(), surface.alignment.copy()
+    for i, name in enumerate(ws.fingers):
+        idx = np.flatnonzero(asked[i])
+        if idx.size == 0:
+            continue
+        targets = surface.points[idx] - hand.fingers[name].tip_radius * surface.normals[idx]
+        reached, nearest[i, idx] = ws.reach(i, targets, reach_tol)
+        hit = idx[reached]
+        alignment[i, hit] = np.einsum("ij,ij->i", ws.approach[i][nearest[i, hit]], surface.normals[hit])
+        front = hit[alignment[i, hit] >= _FRONT_COSINE]
+        tiers[i, hit] = REACHABLE
+        tiers[i, front] = FRONT
+        tiers[i, front[faces_inward[i, front]]] = FACING
+    return surface._replace(tiers=tiers, nearest=nearest, alignment=alignment)
 
 
 def _best_aligned(tiers, alignment, count: int) -> np.ndarray:
@@ -200,27 +225,65 @@ def _reachable_surface(mesh, pose, ws, hand, n_surface, rng, placed=None) -> Sur
     ``_FALLBACK_SCREENED`` best-aligned reachable ones (:func:`_best_aligned`). The contacts left
     unscreened are made unreachable.
     """
+    if placed is not None:
+        return _lit_surface(mesh, pose, ws, hand, n_surface, rng, placed)
     rounds = []
     for _ in range(_SURFACE_ROUNDS):
-        points = _surface_points(mesh, pose, n_surface, rng)
-        if placed is None:
-            surface = reach_tiers(ws, hand, *points)
-        else:  # the rim only of the faced contacts the laser lights
-            surface = reach_tiers(ws, hand, *points, mark_rim=False)
-            surface = _screen_unlit(hand, placed, surface, (surface.tiers == FACING).any(axis=0))
-            surface = _mark_rim(ws, hand, surface)
-        rounds.append(surface)
-        facing = (np.concatenate([r.tiers for r in rounds], axis=1) == FACING).sum(axis=1)
-        if (facing >= _MIN_POINTS_PER_FINGER).all() or (len(rounds) >= 2 and (facing <= 1).any()):
+        rounds.append(reach_tiers(ws, hand, *_surface_points(mesh, pose, n_surface, rng)))
+        if _enough_rounds(rounds):
+            break
+    return Surface.concatenate(rounds)
+
+
+def _enough_rounds(rounds) -> bool:
+    """Whether :func:`_reachable_surface` draws no more rounds after ``rounds``."""
+    facing = (np.concatenate([r.tiers for r in rounds], axis=1) == FACING).sum(axis=1)
+    return bool((facing >= _MIN_POINTS_PER_FINGER).all() or (len(rounds) >= 2 and (facing <= 1).any()))
+
+
+def _lit_surface(mesh, pose, ws, hand, n_surface, rng, placed) -> Surface:
+    """:func:`_reachable_surface` with vision: the same rounds, tiers and screens, each finger's
+    reach asked only of the contacts whose tiers the result keeps (:func:`_reach_some`).
+
+    A round's contacts are asked first of the fingers they face inward for (only those can be in
+    the facing tier), then the faced ones of every finger; a finger still short at the end is asked
+    of every contact (its fallback picks among them all), and the fallback contacts of every finger.
+    The pairs never asked end unreachable, as the contacts neither faced nor in a fallback do.
+    """
+    rounds, asked = [], []
+    for _ in range(_SURFACE_ROUNDS):
+        points, normals = _surface_points(mesh, pose, n_surface, rng)
+        shape = (len(ws.fingers), len(points))
+        surface = Surface(
+            points,
+            normals,
+            np.full(shape, UNREACHABLE),
+            np.zeros(shape, dtype=int),
+            np.full(shape, -1.0),
+            np.zeros(shape, dtype=bool),
+        )
+        inward = np.array([normals @ ws.inward[i] >= _FACING_COSINE for i in range(len(ws.fingers))])
+        surface = _reach_some(ws, hand, surface, inward, inward)
+        faced = (surface.tiers == FACING).any(axis=0)
+        surface = _reach_some(ws, hand, surface, faced & ~inward, inward)
+        surface = _screen_unlit(hand, placed, surface, faced)
+        rounds.append(_mark_rim(ws, hand, surface))  # the rim only of the faced contacts the laser lights
+        asked.append((inward, inward | faced))
+        if _enough_rounds(rounds):
             break
     surface = Surface.concatenate(rounds)
-    if placed is None:
-        return surface
+    inward, done = (np.concatenate(a, axis=1) for a in zip(*asked, strict=True))
     faced = (surface.tiers == FACING).any(axis=0)  # screened already
+    short = _short_of_facing(surface.tiers)
+    more = np.zeros_like(done)
+    more[short] = ~done[short]
+    surface = _reach_some(ws, hand, surface, more, inward)
+    done |= more
     fallback = np.zeros(len(surface.points), dtype=bool)
-    for i in np.flatnonzero(_short_of_facing(surface.tiers)):
+    for i in np.flatnonzero(short):
         fallback[_best_aligned(surface.tiers[i], surface.alignment[i], _FALLBACK_SCREENED)] = True
     fallback &= ~faced
+    surface = _reach_some(ws, hand, surface, fallback & ~done, inward)
     surface = _screen_unlit(hand, placed, surface, fallback)
     tiers = surface.tiers.copy()
     tiers[:, ~(faced | fallback)] = UNREACHABLE
