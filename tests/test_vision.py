@@ -1302,3 +1302,120 @@ def test_twisted_pose_is_the_exponential_of_the_twist():
     quarter = twisted_pose(np.eye(4), [0, 0, 0, 0, 0, np.pi / 2])
     np.testing.assert_allclose(quarter[:3, :3] @ [1.0, 0, 0], [0, 1.0, 0], atol=1e-15)
     np.testing.assert_array_equal(twisted_pose(T, np.zeros(6)), T)
+
+
+# --------------------------------------------------------------------------- the laser screen (screen)
+
+
+def _placed_surface(name, offset, count, seed):
+    """``count`` surface points and inward normals of object ``name`` moved to ``offset``, where the
+    paper hand's sensors look at it, and the moved mesh."""
+    mesh = load_object(name).copy()
+    mesh.apply_translation(np.asarray(offset) - mesh.centroid)
+    points, faces = trimesh.sample.sample_surface(mesh, count, seed=seed)
+    return mesh, points, -mesh.face_normals[faces]
+
+
+def _brute_force_beams(points, normals, origins, axes, grazing_deg=75.0):
+    """Every grid posture for every point: the first with the largest cosine between its beam and
+    the point, among those lighting the point's side within grazing (direct, no matrix tricks)."""
+    d = points[:, None] - origins[None]  # (n, m, 3)
+    dist = np.linalg.norm(d, axis=2)
+    cos = np.einsum("nmk,mk->nm", d, axes) / dist
+    lit = np.einsum("nmk,nk->nm", d, normals) >= np.cos(np.radians(grazing_deg)) * dist
+    cos = np.where(lit, cos, -np.inf)
+    best = cos.argmax(axis=1)
+    rows = np.arange(len(points))
+    return best, cos[rows, best], dist[rows, best]
+
+
+def test_nearest_beams_agrees_with_every_posture_directly(paper_hand):
+    """The blocked matrix-product search picks the posture, cosine and distance of a direct search
+    of all 432 postures, on 4,000 points of two objects around the hand."""
+    from graspopt.vision.aiming import _grid_beams, _nearest_beams, grid_poses
+    from graspopt.vision.cross import sensor_frames
+
+    frame, _ = sensor_frames(paper_hand)
+    dofs = np.asarray(paper_hand.finger_dofs("laser"))
+    origins, axes = _grid_beams(paper_hand, frame, dofs, (36, 12))
+    _, poses = grid_poses(paper_hand, frame, dofs, (36, 12))
+    np.testing.assert_array_equal(origins, poses[:, :3, 3])
+    np.testing.assert_array_equal(axes, poses[:, :3, 2])
+    for name, offset in (("random/003", (0.0, 0.0, 0.07)), ("random/011", (0.01, -0.02, 0.06))):
+        _, points, normals = _placed_surface(name, offset, 2000, seed=5)
+        best, cos, dist = _brute_force_beams(points, normals, origins, axes)
+        lit = np.isfinite(cos)
+        assert 500 < lit.sum() and (cos[lit] < np.cos(np.radians(15.0))).sum() > 100
+        found = _nearest_beams(points, normals, origins, axes, 75.0)
+        np.testing.assert_array_equal(found[0][lit], best[lit])
+        np.testing.assert_allclose(found[1][lit], cos[lit], rtol=0, atol=1e-12)
+        np.testing.assert_allclose(found[2][lit], dist[lit], rtol=0, atol=1e-12)
+        assert np.isneginf(found[1][~lit]).all()
+
+
+def test_laser_reachable_agrees_with_brute_force_screen(paper_hand):
+    """The screen (creases first by a bounded search, then the beam search on the points clear of
+    them, then the ray cast) gives, point by point, the verdict of the rule applied in full to every
+    point: the nearest of all postures within 15 degrees and 15 mm, its ray reaching the point, no
+    crease within 3.5 mm."""
+    from graspopt.vision import laser_reachable
+    from graspopt.vision.aiming import crease_distance, grid_poses
+    from graspopt.vision.cross import ray_caster, sensor_frames
+
+    frame, _ = sensor_frames(paper_hand)
+    _, poses = grid_poses(paper_hand, frame, np.asarray(paper_hand.finger_dofs("laser")), (36, 12))
+    origins, axes = poses[:, :3, 3], poses[:, :3, 2]
+    for name, offset in (("random/003", (0.0, 0.0, 0.07)), ("random/011", (0.01, -0.02, 0.06))):
+        mesh, points, normals = _placed_surface(name, offset, 2000, seed=6)
+        best, cos, dist = _brute_force_beams(points, normals, origins, axes)
+        _, hit = ray_caster(mesh).first_hits(origins[best], (points - origins[best]) / dist[:, None])
+        expected = (cos >= np.cos(np.radians(15.0))) & (dist >= 0.015) & (np.abs(hit - dist) <= 1e-3)
+        expected &= crease_distance(mesh, points) >= 3.5e-3
+        assert 100 < expected.sum() < len(points) - 100
+        np.testing.assert_array_equal(laser_reachable(paper_hand, mesh, points, normals), expected)
+
+
+def test_crease_distance_within_bounds_the_search():
+    """Asked ``within`` a distance, the crease distance is the full search's below it and inf beyond."""
+    from graspopt.vision.aiming import crease_distance
+
+    mesh = trimesh.creation.box(extents=(0.04, 0.03, 0.02))
+    points, _ = trimesh.sample.sample_surface(mesh, 500, seed=1)
+    full = crease_distance(mesh, points)
+    bounded = crease_distance(mesh, points, within=3e-3)
+    near = full < 3e-3
+    assert 50 < near.sum() < 450
+    np.testing.assert_array_equal(bounded[near], full[near])
+    assert np.isinf(bounded[~near]).all()
+
+
+def test_vision_surface_asks_reach_only_where_kept_and_keeps_what_the_full_tiers_give(paper_hand):
+    """With vision, each finger's reach is asked only of the contacts whose tiers are kept: those
+    keep exactly the tiers, nearest samples and alignments of reach_tiers on every contact, and
+    every contact some finger faces in those full tiers is kept unless the laser cannot light it."""
+    from collections import Counter
+
+    from graspopt.planner import candidates as C
+    from graspopt.planner.search import _planning_input
+    from graspopt.vision import laser_reachable, placed_copy
+
+    mesh, _, ws, _ = _planning_input(paper_hand, load_object("random/004"), 2000, {})
+    poses = C.placements(mesh, ws, 8)[:4]
+    placed = [placed_copy(mesh, pose) for pose in poses]
+    surfaces, _ = C.placement_surfaces(
+        mesh, poses, ws, paper_hand, 1500, np.random.default_rng(1), placed, Counter()
+    )
+    assert surfaces
+    for k, surface in surfaces.items():
+        full = C.reach_tiers(ws, paper_hand, surface.points, surface.normals)
+        kept = (surface.tiers > C.UNREACHABLE).any(axis=0)
+        assert kept.sum() >= C._MIN_POINTS_PER_FINGER
+        np.testing.assert_array_equal(surface.tiers[:, kept], full.tiers[:, kept])
+        np.testing.assert_array_equal(surface.nearest[:, kept], full.nearest[:, kept])
+        np.testing.assert_array_equal(surface.alignment[:, kept], full.alignment[:, kept])
+        np.testing.assert_array_equal(surface.rim[:, kept], full.rim[:, kept])
+        faced = (full.tiers == C.FACING).any(axis=0)
+        dropped = faced & ~kept
+        points, normals = surface.points[dropped], surface.normals[dropped]
+        lit = laser_reachable(paper_hand, placed[k], points, normals, min_range=C._LASER_MIN_RANGE)
+        assert dropped.any() and not lit.any()

@@ -732,7 +732,8 @@ def laser_reachable(
     ``crease_deg`` lies within ``crease_clearance`` of it (there the stripes' fit sees an edge and
     :func:`measure_cross` rejects the measurement). A necessary-condition screen
     on the grid's resolution, vectorised over the points, so a planner can drop contacts the sensor
-    cannot measure before aiming at them one by one.
+    cannot measure before aiming at them one by one. The tests run cheapest first (creases, the
+    beam search, the ray cast), each on the points the ones before passed.
 
     Parameters
     ----------
@@ -757,21 +758,40 @@ def laser_reachable(
     normals = np.asarray(normals, dtype=float)
     min_range = max(min_range, _HOUSING_STANDOFF)
     laser_frame, _ = sensor_frames(hand)
-    dofs = np.asarray(hand.finger_dofs("laser"))
-    _, poses = grid_poses(hand, laser_frame, dofs, grid)
-    origins, axes = poses[:, :3, 3], poses[:, :3, 2]  # (m, 3)
-    best, best_cos, best_dist = _nearest_beams(points, normals, origins, axes, grazing_deg)
-    aimed = (best_cos >= np.cos(np.radians(max_miss_deg))) & (best_dist >= min_range)
-    beam = (points - origins[best]) / np.maximum(best_dist, 1e-12)[:, None]
-    ok = aimed.copy()
-    if ok.any():
-        idx = np.flatnonzero(ok)
-        _, hit_distance = ray_caster(mesh).first_hits(origins[best[idx]], beam[idx])
-        ok[idx] = np.abs(hit_distance - best_dist[idx]) <= 1e-3
-    if ok.any() and crease_clearance > 0:
-        idx = np.flatnonzero(ok)
-        ok[idx] = crease_distance(mesh, points[idx], crease_deg) >= crease_clearance
+    origins, axes = _grid_beams(hand, laser_frame, np.asarray(hand.finger_dofs("laser")), grid)
+    ok = np.ones(len(points), dtype=bool)
+    if crease_clearance > 0:
+        # Asked only whether a crease lies within the clearance (a bounded search), with slack so
+        # that a distance just below it is found.
+        near = crease_distance(mesh, points, crease_deg, within=crease_clearance * (1 + 1e-6))
+        ok = near >= crease_clearance
+    idx = np.flatnonzero(ok)
+    min_cos = np.cos(np.radians(max_miss_deg))
+    best, best_cos, best_dist = _nearest_beams(points[idx], normals[idx], origins, axes, grazing_deg)
+    aimed = (best_cos >= min_cos) & (best_dist >= min_range)
+    ok[idx[~aimed]] = False
+    idx, best, best_dist = idx[aimed], best[aimed], best_dist[aimed]
+    if len(idx):
+        start = origins[best]
+        _, hit_distance = ray_caster(mesh).first_hits(start, (points[idx] - start) / best_dist[:, None])
+        ok[idx] = np.abs(hit_distance - best_dist) <= 1e-3
     return ok
+
+
+def _grid_beams(hand, frame: str, dofs, grid):
+    """The origins and directions ``(m, 3)`` of the laser's beams on :func:`grid_poses`'s grid, as
+    contiguous arrays (a matrix product with the poses' strided columns is several times slower),
+    cached with the poses."""
+    _, poses = grid_poses(hand, frame, dofs, grid)
+    tables = _GRID_BEAMS.setdefault(hand, {})
+    cached = tables.get(id(poses))
+    if cached is None or cached[0] is not poses:
+        beams = np.ascontiguousarray(poses[:, :3, 3]), np.ascontiguousarray(poses[:, :3, 2])
+        cached = tables[id(poses)] = (poses, *beams)
+    return cached[1], cached[2]
+
+
+_GRID_BEAMS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 
 
 # Points per block of :func:`_nearest_beams`: its (block, m) temporaries stay within the CPU's cache
@@ -794,11 +814,17 @@ def _nearest_beams(points, normals, origins, axes, grazing_deg):
     for start in range(0, n, _BEAM_BLOCK):
         p, nrm = points[start : start + _BEAM_BLOCK], normals[start : start + _BEAM_BLOCK]
         # The (k, m) products of d = p - o with the axes, the normals and itself, as matrix products.
-        dist = np.sqrt(np.maximum((p**2).sum(axis=1)[:, None] + o2 - 2.0 * p @ origins.T, 0.0))
-        cos_miss = (p @ axes.T - oa) / np.maximum(dist, 1e-12)
+        # In place where a temporary would do (the same operations in the same order).
+        dist = (p**2).sum(axis=1)[:, None] + o2
+        dist -= 2.0 * p @ origins.T
+        np.sqrt(np.maximum(dist, 0.0, out=dist), out=dist)
+        cos_miss = p @ axes.T
+        cos_miss -= oa
+        cos_miss /= np.maximum(dist, 1e-12)
         # Only postures from which the beam meets the surface on its lit side, off grazing, count.
-        into = (p * nrm).sum(axis=1)[:, None] - nrm @ origins.T
-        cos_miss = np.where(into >= cos_grazing * dist, cos_miss, -np.inf)
+        into = nrm @ origins.T
+        np.subtract((p * nrm).sum(axis=1)[:, None], into, out=into)
+        np.copyto(cos_miss, -np.inf, where=~(into >= cos_grazing * dist))
         k = np.argmax(cos_miss, axis=1)
         rows = np.arange(len(p))
         block = slice(start, start + len(p))
@@ -809,11 +835,12 @@ def _nearest_beams(points, normals, origins, axes, grazing_deg):
 _CREASES: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 
 
-def crease_distance(mesh, points, crease_deg: float = 20.0) -> np.ndarray:
+def crease_distance(mesh, points, crease_deg: float = 20.0, within: float = np.inf) -> np.ndarray:
     """Distance (n,) from each point to the nearest mesh edge whose dihedral angle exceeds ``crease_deg``.
 
     The creases are sampled every 0.5 mm into a k-d tree, once per mesh (version) and angle, so the
-    answer is within 0.25 mm; ``inf`` for a mesh without such creases. A rigid copy
+    answer is within 0.25 mm; ``inf`` for a mesh without such creases, and where the nearest is
+    ``within`` or farther (a bounded search, faster when only near creases matter). A rigid copy
     (:func:`graspopt.vision.placed_copy`) asks its original's tree, the points moved into its frame.
     """
     from scipy.spatial import cKDTree
@@ -841,4 +868,4 @@ def crease_distance(mesh, points, crease_deg: float = 20.0) -> np.ndarray:
     tree = cached[1]
     if tree is None:
         return np.full(len(points), np.inf)
-    return tree.query(points)[0]
+    return tree.query(points, distance_upper_bound=within)[0]
