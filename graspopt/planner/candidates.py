@@ -457,4 +457,3 @@ def _rank_within(groups: np.ndarray, score: np.ndarray) -> np.ndarray:
         ranks[order[start : end + 1]] = np.arange(end + 1 - start)
         start = end + 1
     return ranks
-    return ranks
