@@ -2,7 +2,9 @@
 
 Run ``python -m benchmarks.bench_planner`` (``--objects 20`` pybullet random objects from 000-499,
 ``--skip-success`` for the timing table alone). The success table groups the plans without a grasp by
-their verdict's ``reason_code`` and ends with the with/without-vision time ratio (wall and CPU time);
+their verdict's ``reason_code`` and ends with the with/without-vision time ratio (wall and CPU time:
+per object the best of ``--ratio-repeat`` plans, each on a fresh copy of the mesh, with and without
+vision in turn, so a load that changes during the run falls on both; the median over the objects);
 then the sensor's coverage of the contacts the hand reaches and holds, and its error budget
 (``--skip-sensing`` leaves those two out). Timings are medians over ``--repeat`` warm runs
 (the hand's workspace sample is cached after the first plan, as in any planning session).
@@ -44,6 +46,19 @@ def _time_plan(hand, mesh, repeat, **options) -> tuple[float, int]:
         times.append(time.perf_counter() - t0)
         found = len(result)
     return statistics.median(times), found
+
+
+def _best_plan(hand, mesh, repeat: int, **options):
+    """The plan of ``mesh`` and its best wall and CPU times over ``repeat`` runs, each on a fresh copy
+    of the mesh (its ray scene, creases and trimesh caches built again, as for a mesh met anew)."""
+    walls, cpus = [], []
+    for _ in range(max(1, repeat)):
+        fresh = mesh.copy()
+        t0, c0 = time.perf_counter(), time.process_time()
+        result = graspopt.plan(hand, fresh, mass=0.1, **options)
+        walls.append(time.perf_counter() - t0)
+        cpus.append(time.process_time() - c0)
+    return result, min(walls), min(cpus)
 
 
 def _large_plan(use_vision: bool) -> dict:
@@ -102,6 +117,9 @@ def main(argv=None) -> None:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--objects", type=int, default=20, help="random objects for the success table")
     parser.add_argument("--repeat", type=int, default=3)
+    parser.add_argument(
+        "--ratio-repeat", type=int, default=3, help="plans per object and setting in the success table (best)"
+    )
     parser.add_argument("--skip-success", action="store_true")
     parser.add_argument("--skip-sensing", action="store_true", help="no coverage and error-budget tables")
     parser.add_argument("--large", action="store_true", help="the 1.3 M-face plan: time and peak memory")
@@ -131,38 +149,42 @@ def main(argv=None) -> None:
 
     if args.skip_success:
         return
-    print(f"\nSuccess on pybullet random objects 000-{args.objects - 1:03d} (mass 0.1 kg, mu 0.6)")
+    print(
+        f"\nSuccess on pybullet random objects 000-{args.objects - 1:03d} (mass 0.1 kg, mu 0.6); times: "
+        f"best of {args.ratio_repeat} plans on fresh copies of the mesh, with and without vision in turn"
+    )
     header = f"| {'method':<8} | {'vision':<6} | {'with a grasp':>12} | {'mean time':>9} | {'median':>7} |"
     print(header + " failures")
     meshes = [graspopt.load_object(f"random/{i:03d}") for i in range(args.objects)]
     ratios = {}
     for method in ("incircle", "socp"):
-        per_object = {}
-        for vision in (True, False):
-            found, times, cpu, failures = 0, [], [], Counter()
-            for mesh in meshes:
-                t0, c0 = time.perf_counter(), time.process_time()
-                result = graspopt.plan(hand, mesh, mass=0.1, method=method, use_vision=vision)
-                times.append(time.perf_counter() - t0)
-                cpu.append(time.process_time() - c0)
-                found += bool(result)
+        runs = {vision: ([], [], Counter(), [0]) for vision in (True, False)}  # wall, CPU, failures, found
+        for mesh in meshes:
+            for vision in (True, False):
+                result, wall, cpu = _best_plan(
+                    hand, mesh, args.ratio_repeat, method=method, use_vision=vision
+                )
+                walls, cpus, failures, found = runs[vision]
+                walls.append(wall)
+                cpus.append(cpu)
+                found[0] += bool(result)
                 if not result:
                     failures[result.reason_code] += 1
-            per_object[vision] = times, cpu
+        for vision, (walls, _, failures, found) in runs.items():
             grouped = ", ".join(f"{code} {n}" for code, n in failures.most_common()) or "none"
             print(
-                f"| {method:<8} | {vision!s:<6} | {found:>5d} / {len(meshes):<4} | "
-                f"{statistics.mean(times):8.2f}s | {statistics.median(times):6.2f}s | "
+                f"| {method:<8} | {vision!s:<6} | {found[0]:>5d} / {len(meshes):<4} | "
+                f"{statistics.mean(walls):8.2f}s | {statistics.median(walls):6.2f}s | "
                 f"by reason_code: {grouped}"
             )
+        with_vision, without = runs[True], runs[False]
         ratios[method] = [
-            statistics.median(v / p for v, p in zip(per_object[True][k], per_object[False][k], strict=True))
-            for k in (0, 1)
+            statistics.median(v / p for v, p in zip(with_vision[k], without[k], strict=True)) for k in (0, 1)
         ]
     # vision's rows (issue 13): planning with vision against without, target within 2x.
     for method, (wall, cpu) in ratios.items():
         print(
-            f"with/without-vision time ratio, {method}: median {wall:.1f} (CPU time {cpu:.1f}) over "
+            f"with/without-vision time ratio, {method}: median {wall:.2f} (CPU time {cpu:.2f}) over "
             f"{len(meshes)} objects (target <= 2; load average {os.getloadavg()[0]:.1f})"
         )
     if args.skip_sensing:
