@@ -355,7 +355,7 @@ def test_a_mesh_and_its_ray_caster_are_freed_together():
     import gc
     import weakref
 
-    from graspopt.vision.cross import ray_caster
+    from graspopt.vision.rays import ray_caster
 
     mesh = load_object("box")
     hits = ray_caster(mesh).first_hits(np.array([[0.0, 0.0, 0.1]]), np.array([[0.0, 0.0, -1.0]]))[1]
@@ -936,7 +936,7 @@ def test_placed_copy_shares_its_originals_scene_and_creases():
     plain copy's own; changed after it was made, it is a mesh of its own again."""
     from graspopt.vision import placed_copy
     from graspopt.vision.aiming import crease_distance
-    from graspopt.vision.cross import ray_caster, rigid_original
+    from graspopt.vision.rays import ray_caster, rigid_original
     from graspopt.workspace import rotation
 
     mesh = load_object("random/003")
@@ -1241,7 +1241,7 @@ def test_hand_occluders_are_closed_as_their_unchecked_ray_scene_assumes(name):
     random configurations within the limits they are watertight, finite, and not empty."""
     from graspopt import load_hand
     from graspopt.vision import hand_occluders
-    from graspopt.vision.cross import ray_caster
+    from graspopt.vision.rays import ray_caster
 
     hand = load_hand(name)
     rng = np.random.default_rng(2)
@@ -1360,7 +1360,8 @@ def test_laser_reachable_agrees_with_brute_force_screen(paper_hand):
     crease within 3.5 mm."""
     from graspopt.vision import laser_reachable
     from graspopt.vision.aiming import crease_distance, grid_poses
-    from graspopt.vision.cross import ray_caster, sensor_frames
+    from graspopt.vision.cross import sensor_frames
+    from graspopt.vision.rays import ray_caster
 
     frame, _ = sensor_frames(paper_hand)
     _, poses = grid_poses(paper_hand, frame, np.asarray(paper_hand.finger_dofs("laser")), (36, 12))

@@ -8,7 +8,7 @@ object's pose from measurements.
 
 from .aiming import aim_sensors, aimings, back_off_fingers, laser_reachable, measure_contact, point_finger
 from .camera import Camera, look_at, rig_poses
-from .cross import REASONS, CrossMeasurement, RayCaster, measure_cross, measure_with_hand, placed_copy
+from .cross import REASONS, CrossMeasurement, measure_cross, measure_with_hand
 from .edges import stripe_ends, stripe_ends_with_hand
 from .occlusion import hand_occluders
 from .posture import (
@@ -21,6 +21,7 @@ from .posture import (
     ring_scan,
     scan_with_hand,
 )
+from .rays import RayCaster, placed_copy
 from .sensor_errors import ERROR_TERMS, SensorErrors
 
 __all__ = [

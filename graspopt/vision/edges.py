@@ -36,7 +36,8 @@ import numpy as np
 from .._validate import as_count, as_real
 from ..errors import GraspError
 from .camera import Camera, as_pose, twisted_pose
-from .cross import ray_caster, sensor_frames
+from .cross import sensor_frames
+from .rays import ray_caster
 from .sensor_errors import SensorErrors
 
 # Most rays per side of the crossing in each light plane's fan.

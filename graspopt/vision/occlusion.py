@@ -99,7 +99,7 @@ def hand_occluders(hand, q):
     import pinocchio as pin
     import trimesh
 
-    from .cross import ray_caster
+    from .rays import ray_caster
 
     q = as_hand(hand).check_q(q)
     sensing = _sensing_joints(hand)

@@ -351,7 +351,8 @@ def scan_with_hand(
         sees the spot; invalid measurements included.
     """
     from .aiming import grid_poses, view_scores
-    from .cross import measure_with_hand, ray_caster, sensor_frames
+    from .cross import measure_with_hand, sensor_frames
+    from .rays import ray_caster
 
     camera = Camera.default() if camera is None else camera
     q0 = hand.neutral() if q0 is None else hand.check_q(q0)

@@ -1,0 +1,176 @@
+"""Ray casting on meshes: the one ray scene (embree through trimesh) of each mesh and its rigid copies.
+
+Every sensor query of the package (the laser's beam and light planes, the camera's lines of sight,
+the hand's links as occluders) casts rays here. A mesh's :class:`RayCaster` is built once per mesh
+(version) by :func:`ray_caster`; a rigid copy made by :func:`placed_copy` asks its original's scene,
+the rays moved into the original's frame.
+"""
+
+from __future__ import annotations
+
+import functools
+import warnings
+import weakref
+
+import numpy as np
+
+from ..errors import GraspError
+from ..objects import check_mesh
+from .camera import as_pose
+
+
+class RayCaster:
+    """First-hit ray queries on one mesh (trimesh; embreex when installed).
+
+    Holds the mesh arrays once, so that repeated queries skip trimesh's cache checks. Directions
+    must be unit vectors.
+    Warns (``RuntimeWarning``) when only trimesh's pure-Python backend is available.
+    """
+
+    def __init__(self, mesh, _rigid_copy_of=None):
+        if _rigid_copy_of is not None:
+            # A rigid copy (:func:`placed_copy`) asks its original's scene, the rays moved into the
+            # original's frame: x_original = R^T (x - t), which is (x - t) @ R row by row.
+            original, pose = _rigid_copy_of
+            R, t, first = pose[:3, :3], pose[:3, 3], original._first
+            self._first = lambda origins, directions: first((origins - t) @ R, directions @ R)
+        elif type(mesh.ray).__module__.endswith("ray_pyembree"):
+            # trimesh's embree intersector re-validates its cached scene (a hash of the mesh) on
+            # every query; embreex's own scene, built as trimesh builds it, skips that. It keeps no
+            # reference to the mesh, so the cache of casters by mesh lets both go together.
+            self._first = _EmbreeScene(mesh).first_triangles
+        else:
+            self._first = mesh.ray.intersects_first
+            warnings.warn(
+                "ray queries use trimesh's pure-Python backend, about 100x slower: pip install embreex",
+                RuntimeWarning,
+                stacklevel=3,
+            )
+        self.face_normals = np.asarray(mesh.face_normals)
+        self.vertices = np.asarray(mesh.vertices)
+        self.first_corner = np.asarray(mesh.faces)[:, 0]
+
+    def first_hits(self, origins, directions, faces: bool = False):
+        """First intersection of each ray with the mesh.
+
+        Parameters
+        ----------
+        origins, directions : (n, 3) float
+            Ray origins and unit directions.
+        faces : bool
+            Also return the index of the triangle hit (-1 where the ray misses).
+
+        Returns
+        -------
+        points : (n, 3) float
+            First hit of each ray (NaN rows where it misses).
+        distance : (n,) float
+            Distance from the origin to the hit (``inf`` where it misses).
+        """
+        points = np.full(origins.shape, np.nan)
+        distance = np.full(len(origins), np.inf)
+        tri = np.asarray(self._first(origins, directions))
+        hit = np.flatnonzero(tri >= 0)
+        if len(hit):
+            # The hit, recomputed in float64 on the triangle's plane (embree works in float32).
+            normals = self.face_normals[tri[hit]]
+            corner = self.vertices[self.first_corner[tri[hit]]]
+            o, d = origins[hit], directions[hit]
+            t = np.einsum("ij,ij->i", normals, corner - o) / np.einsum("ij,ij->i", normals, d)
+            points[hit] = o + t[:, None] * d
+            distance[hit] = t
+        if faces:
+            return points, distance, tri
+        return points, distance
+
+
+@functools.lru_cache(maxsize=1)
+def _embree_device():
+    """The process's embree device, shared by every :class:`_EmbreeScene`."""
+    from embreex import rtcore
+
+    return rtcore.EmbreeDevice()
+
+
+class _EmbreeScene:
+    """embreex's ray scene of a mesh, as :class:`trimesh.ray.ray_pyembree.RayMeshIntersector` builds
+    it (float32 vertices re-centred on their minimum and scaled to a box of 100 units, for the
+    precision of small meshes), queried through embreex's public API."""
+
+    def __init__(self, mesh):
+        from embreex import rtcore_scene
+        from embreex.mesh_construction import TriangleMesh
+
+        vertices = np.asarray(mesh.vertices, dtype=np.float64)
+        self.origin = vertices.min(axis=0)
+        self.scale = 100.0 / float(mesh.scale)
+        # One embree device for every scene: embreex makes a device (and its thread pool) per
+        # scene otherwise, and a planning session's hundreds of scenes exhausted the process.
+        self.scene = rtcore_scene.EmbreeScene(_embree_device())
+        TriangleMesh(
+            scene=self.scene,
+            vertices=((vertices - self.origin) * self.scale).astype(np.float32),
+            indices=np.asarray(mesh.faces).astype(np.int32),
+        )
+
+    def first_triangles(self, origins, directions) -> np.ndarray:
+        """Index (n,) of the first triangle each ray hits, -1 where it misses."""
+        scaled = (np.asarray(origins, dtype=np.float64) - self.origin) * self.scale
+        return self.scene.run(scaled.astype(np.float32), np.asarray(directions).astype(np.float32))
+
+
+_CASTERS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+
+
+def ray_caster(mesh, *, closed: bool = False) -> RayCaster:
+    """The :class:`RayCaster` of a mesh, checked (:func:`graspopt.objects.check_mesh`) and built once
+    per version of the mesh's data and ray backend, so repeated measurements skip both. A rigid copy
+    made by :func:`placed_copy`, unchanged since, queries its original's scene instead.
+
+    ``closed=True`` skips the check for a mesh that is closed and finite by construction (the hand's
+    occluders, :func:`graspopt.vision.hand_occluders`: a new one for each posture of the fingers)."""
+    if not hasattr(mesh, "ray"):
+        raise GraspError(f"mesh must be a trimesh.Trimesh, got {type(mesh).__name__}")
+    key = (hash(mesh), id(mesh.ray))
+    cached = _CASTERS.get(mesh)
+    if cached is not None and cached[0] == key:
+        return cached[1]
+    original = rigid_original(mesh)
+    if original is None:
+        if not closed:
+            check_mesh(mesh)
+        caster = RayCaster(mesh)
+    else:
+        caster = RayCaster(mesh, _rigid_copy_of=(ray_caster(original[0]), original[1]))
+    _CASTERS[mesh] = (key, caster)
+    return caster
+
+
+_RIGID_COPIES: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+
+
+def placed_copy(mesh, pose):
+    """``mesh`` moved by the rigid ``pose (4, 4)``: a copy that remembers its original, so that the
+    structures built for the original (its ray scene, :func:`ray_caster`; its creases,
+    :func:`graspopt.vision.crease_distance`) serve it too, the queries moved into the original's
+    frame; a planner placing one object in several poses builds them once.
+
+    The original is held by reference: a copy whose data changes, or whose original's data changes,
+    is a mesh of its own again.
+    """
+    pose = as_pose(pose, "pose")
+    placed = mesh.copy().apply_transform(pose)
+    _RIGID_COPIES[placed] = (mesh, pose, hash(mesh), hash(placed))
+    return placed
+
+
+def rigid_original(mesh):
+    """``(original, pose)`` of a :func:`placed_copy` whose data and original's are unchanged since it
+    was made, else None."""
+    entry = _RIGID_COPIES.get(mesh)
+    if entry is None:
+        return None
+    original, pose, original_key, key = entry
+    if hash(mesh) != key or hash(original) != original_key:
+        return None
+    return original, pose
