@@ -25,6 +25,9 @@ from .units import MESH_UNITS, MM_GUESS_EXTENT
 
 DEMO_OBJECT = "box"
 DEMO_MASS = 0.1
+DEMO_OUT = "graspopt-out"
+# What `graspopt view` opens without a FILE: the plan `graspopt demo` writes.
+_DEMO_PLAN = f"{DEMO_OUT}/plan.json"
 HAND_CHOICES = ("paper", "allegro", "trifinger")
 METHOD_CHOICES = ("incircle", "socp", "qp")
 # What the SOCP's and QP's objective values measure.
@@ -548,6 +551,11 @@ def _hint(result, setup: dict) -> str:
 def _view_file(args) -> int:
     from .plan_file import load_plan
 
+    if args.file == _DEMO_PLAN and not Path(_DEMO_PLAN).is_file():
+        raise _Failure(
+            f"no FILE given and there is no {_DEMO_PLAN} here: run `graspopt demo` (it writes one) or "
+            "`graspopt plan --object NAME --out DIR`, then `graspopt view DIR/plan.json`"
+        )
     plan_file = load_plan(args.file)
     result = plan_file.result
     if not result:
@@ -726,7 +734,7 @@ def _add_commands(sub, fmt, common) -> None:
         formatter_class=fmt,
         parents=[common, view_opts],
     )
-    demo.add_argument("--out", default="graspopt-out", help="folder for plan.json and the picture")
+    demo.add_argument("--out", default=DEMO_OUT, help="folder for plan.json and the picture")
     demo.add_argument("--seed", type=_SEED, default=0, help="seed of every random choice")
     demo.add_argument("--view", action="store_true", help="open the best grasp in the interactive viewer")
     demo.add_argument(
@@ -762,7 +770,12 @@ def _add_commands(sub, fmt, common) -> None:
         formatter_class=fmt,
         parents=[common, view_opts],
     )
-    v.add_argument("file", help="a plan.json written by `graspopt plan --out`")
+    v.add_argument(
+        "file",
+        nargs="?",
+        default=_DEMO_PLAN,
+        help=f"a plan.json written by `graspopt plan --out` (default: {_DEMO_PLAN}, the demo's)",
+    )
     v.add_argument("--grasp", type=_number(int, 0), default=0, help="which grasp of the file (0 is the best)")
 
     d = sub.add_parser(

@@ -248,6 +248,22 @@ def test_view_opens_the_file_in_the_viewer(tmp_path, capsys, fake_view):
     assert "--grasp 99" in line
 
 
+def test_view_without_a_file_opens_the_demos_plan(tmp_path, capsys, fake_view, monkeypatch):
+    """`graspopt view` alone opens the plan `graspopt demo` writes (graspopt-out/plan.json), and where
+    there is none says how to make one, in one line."""
+    monkeypatch.chdir(tmp_path)
+    line = _one_line_failure(_run("view"), 2)
+    assert "no FILE given" in line and "graspopt demo" in line and "graspopt-out/plan.json" in line
+    status, _, _ = _main(
+        capsys, "plan", "--object", "box", "--no-vision", "--candidates", "500", "--out", "graspopt-out"
+    )
+    assert status == 0
+    status, out, _ = fake_view()
+    assert status == 0 and "http://127.0.0.1:" in out
+    (_, _, grasp, _, _, _), _ = fake_view.calls
+    assert np.array_equal(grasp.q, load_plan(tmp_path / "graspopt-out" / "plan.json").result[0].q)
+
+
 def test_view_on_a_host_it_cannot_serve_is_one_line(tmp_path, capsys):
     """Before: viser retried the next port for ever on an address that is not this machine's."""
     pytest.importorskip("viser")
