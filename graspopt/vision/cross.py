@@ -47,7 +47,7 @@ import numpy as np
 from .._validate import as_count, as_real
 from ..errors import GraspError
 from .camera import Camera, as_pose, twisted_pose
-from .rays import ray_caster
+from .rays import first_hits_among, ray_caster
 from .sensor_errors import SensorErrors
 
 # Most rays simulated on each side of the crossing, per stripe (about one per image pixel).
@@ -257,16 +257,13 @@ def _stripe_fit(u, w, sens, sigma, window, abs_tol, min_points, grazing):
 
 
 def _cast(casters, origins, directions):
-    """First hits over several casters: points, distance, which caster (-1: none), outward face normal."""
-    points = np.full(origins.shape, np.nan)
-    distance = np.full(len(origins), np.inf)
-    source = np.full(len(origins), -1)
+    """:func:`first_hits_among`, with the hit face's outward normal (NaN where nothing is hit) in
+    place of its index."""
+    points, distance, source, faces = first_hits_among(casters, origins, directions)
     normals = np.full(origins.shape, np.nan)
     for k, caster in enumerate(casters):
-        p, d, tri = caster.first_hits(origins, directions, faces=True)
-        closer = d < distance
-        points[closer], distance[closer], source[closer] = p[closer], d[closer], k
-        normals[closer] = caster.face_normals[tri[closer]]
+        on = source == k
+        normals[on] = caster.face_normals[faces[on]]
     return points, distance, source, normals
 
 

@@ -37,24 +37,11 @@ from .._validate import as_count, as_real
 from ..errors import GraspError
 from .camera import Camera, as_pose, twisted_pose
 from .cross import sensor_frames
-from .rays import ray_caster
+from .rays import first_hits_among, ray_caster
 from .sensor_errors import SensorErrors
 
 # Most rays per side of the crossing in each light plane's fan.
 _MAX_FAN_RAYS = 1000
-
-
-def _first_hits(casters, origins, directions):
-    """First hit over several casters: points (n, 3), distance (n,), caster (n,) (-1: none), face (n,)."""
-    points = np.full(origins.shape, np.nan)
-    distance = np.full(len(origins), np.inf)
-    source = np.full(len(origins), -1)
-    faces = np.full(len(origins), -1)
-    for k, caster in enumerate(casters):
-        p, d, tri = caster.first_hits(origins, directions, faces=True)
-        closer = d < distance
-        points[closer], distance[closer], source[closer], faces[closer] = p[closer], d[closer], k, tri[closer]
-    return points, distance, source, faces
 
 
 def stripe_ends(
@@ -179,7 +166,7 @@ def _light_fans(scene, T_L, fan_deg, camera):
     ex, ey, ez = T_L[:3, :3].T
     dirs = np.concatenate([ez + t * ex, ez + t * ey])
     dirs /= np.linalg.norm(dirs, axis=1, keepdims=True)
-    lit, _, source, faces = _first_hits(scene, np.broadcast_to(T_L[:3, 3], dirs.shape).copy(), dirs)
+    lit, _, source, faces = first_hits_among(scene, np.broadcast_to(T_L[:3, 3], dirs.shape).copy(), dirs)
     normals = np.full(dirs.shape, np.nan)
     normals[source == 0] = scene[0].face_normals[faces[source == 0]]
     return per_side, dirs, lit, source, normals
@@ -196,7 +183,7 @@ def _detect(lit, imaged, normals, dirs, act_C, scene, camera, errors):
         detected &= camera.in_image(pixels) & (depth > 0)
     idx = np.flatnonzero(detected)
     dist = np.linalg.norm(sight[idx], axis=1)
-    _, first, _, _ = _first_hits(
+    _, first, _, _ = first_hits_among(
         scene, np.broadcast_to(act_C[:3, 3], (len(idx), 3)).copy(), sight[idx] / dist[:, None]
     )
     detected[idx] = first >= dist - (1e-6 + 1e-5 * dist)

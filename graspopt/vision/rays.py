@@ -174,3 +174,33 @@ def rigid_original(mesh):
     if hash(mesh) != key or hash(original) != original_key:
         return None
     return original, pose
+
+
+def first_hits_among(casters, origins, directions):
+    """The first hit of each ray over several ray casters (the object, the hand's links).
+
+    Parameters
+    ----------
+    casters : sequence of RayCaster
+    origins, directions : (n, 3) float
+
+    Returns
+    -------
+    points : (n, 3) float
+        NaN where no caster is hit.
+    distance : (n,) float
+        ``inf`` where no caster is hit.
+    source : (n,) int
+        Which caster the first hit is on (-1: none).
+    faces : (n,) int
+        The hit face of that caster's mesh (-1: none).
+    """
+    points = np.full(origins.shape, np.nan)
+    distance = np.full(len(origins), np.inf)
+    source = np.full(len(origins), -1)
+    faces = np.full(len(origins), -1)
+    for k, caster in enumerate(casters):
+        p, d, tri = caster.first_hits(origins, directions, faces=True)
+        closer = d < distance
+        points[closer], distance[closer], source[closer], faces[closer] = p[closer], d[closer], k, tri[closer]
+    return points, distance, source, faces
