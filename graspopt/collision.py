@@ -1,4 +1,6 @@
-"""A hand against an object: link collisions (coal), the fingertip exemption and tip penetration.
+"""A hand against an object: link collisions (coal), the fingertip exemption and tip penetration;
+and the hand against itself: the sensing fingers' links clear of the other fingers'
+(:func:`sensing_clashes`).
 
 The geometry that makes a finger's contact (the tip sphere of the paper's hand and Allegro) touches
 the object by design and is *exempt* from the collision check (:func:`fingertip_geometries`); how
@@ -10,6 +12,9 @@ The planner and the benchmark's test set both judge a hand configuration with th
 
 from __future__ import annotations
 
+import threading
+import weakref
+
 import numpy as np
 
 __all__ = [
@@ -20,6 +25,7 @@ __all__ = [
     "fingertip_geometries",
     "min_tip_gap",
     "object_geometry",
+    "sensing_clashes",
     "tip_penetration",
 ]
 
@@ -196,3 +202,87 @@ def tip_penetration(mesh, pose, tips, radii) -> np.ndarray:
     local = (np.asarray(tips) - pose[:3, 3]) @ pose[:3, :3]
     signed = trimesh.proximity.signed_distance(mesh, local)  # positive inside
     return np.maximum(0.0, signed + np.asarray(radii))
+
+
+def sensing_clashes(hand, q, sensor: str, other_sensors: bool = True) -> list[str]:
+    """The links that sensing finger ``sensor``'s links pass through at ``q``: every other finger's
+    (the grasping fingers', and the other sensing fingers' unless ``other_sensors`` is False), as
+    ``"own link/other link"`` names, in the model's order; empty when clear.
+
+    A sensing finger rides its ring around the palm and bends over the grasp, among the grasping
+    fingers and the other sensing finger; where it aims or parks, none of its links may be inside
+    theirs (coal, each pair whose bounding spheres meet).
+    """
+    import coal
+    import pinocchio as pin
+
+    clearance = _CLEARANCES.get(hand)
+    if clearance is None:
+        clearance = _CLEARANCES[hand] = _Clearance(hand)
+    pairs = clearance.pairs.get((sensor, bool(other_sensors)))
+    if pairs is None:
+        from .errors import GraspError
+
+        raise GraspError(f"unknown sensing finger {sensor!r}; valid: {sorted(hand.sensors)}")
+    if not len(pairs):
+        return []
+    geoms, (kinematics, data) = clearance.geometries, clearance.workspace()
+    pin.updateGeometryPlacements(
+        hand.model, kinematics, hand.collision_model, data, np.asarray(q, dtype=float)
+    )
+    # Bounding spheres of the geometries the pairs involve, then coal on the pairs whose spheres meet.
+    involved = clearance.involved[sensor, bool(other_sensors)]
+    placements = {i: data.oMg[int(i)] for i in involved}
+    centres = np.zeros((len(geoms), 3))
+    for i, M in placements.items():
+        centres[i] = M.rotation @ clearance.centres[i] + M.translation
+    a, b = pairs[:, 0], pairs[:, 1]
+    near = np.linalg.norm(centres[a] - centres[b], axis=1) <= clearance.radii[a] + clearance.radii[b]
+    hits = []
+    request = coal.CollisionRequest()
+    for i, j in pairs[near]:
+        Mi, Mj = placements[i], placements[j]
+        if coal.collide(
+            geoms[i].geometry,
+            coal.Transform3s(Mi.rotation, Mi.translation),
+            geoms[j].geometry,
+            coal.Transform3s(Mj.rotation, Mj.translation),
+            request,
+            coal.CollisionResult(),
+        ):
+            hits.append(f"{geoms[i].name}/{geoms[j].name}")
+    return hits
+
+
+class _Clearance:
+    """Per hand: each sensing finger's (own geometry, other finger's geometry) index pairs, with and
+    without the other sensing fingers, and every geometry's bounding sphere (centre in its own
+    frame, radius)."""
+
+    def __init__(self, hand):
+        geoms = [] if hand.collision_model is None else list(hand.collision_model.geometryObjects)
+        self.hand_ref, self.geometries, self._local = weakref.ref(hand), geoms, threading.local()
+        owners = {name: carried_geometries(hand, geoms, spec) for name, spec in hand.fingers.items()}
+        owners |= {name: carried_geometries(hand, geoms, spec) for name, spec in hand.sensors.items()}
+        self.pairs, self.involved = {}, {}
+        for name in hand.sensors:
+            for sensors in (True, False):
+                others = [g for o, g in owners.items() if o != name and (sensors or o in hand.fingers)]
+                pairs = [(i, j) for i in sorted(owners[name]) for j in sorted(set().union(*others))]
+                self.pairs[name, sensors] = np.array(pairs, dtype=int).reshape(-1, 2)
+                self.involved[name, sensors] = np.unique(self.pairs[name, sensors])
+        self.centres, self.radii = [], np.zeros(len(geoms))
+        for k, g in enumerate(geoms):
+            g.geometry.computeLocalAABB()
+            self.centres.append(np.array(g.geometry.aabb_center))
+            self.radii[k] = g.geometry.aabb_radius
+
+    def workspace(self):
+        """This thread's Pinocchio data and geometry data for the hand (made once per thread)."""
+        if not hasattr(self._local, "data"):
+            hand = self.hand_ref()
+            self._local.data = (hand.model.createData(), hand.collision_model.createData())
+        return self._local.data
+
+
+_CLEARANCES: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()

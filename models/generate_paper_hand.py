@@ -67,7 +67,9 @@ TIP_MASS = 0.006  # fingertip with its tactile sensor
 RING_RADIUS = 0.062  # radius at which the sensor fingers ride on their ring gears
 RING_HEIGHTS = {"eye": -0.004, "laser": -0.008}  # the two rings are stacked around the palm rim
 SENSOR_AZIMUTHS_DEG = {"eye": 60.0, "laser": 180.0}  # ring angle zero, between grasping fingers
-CARRIAGE_SIZE = (0.016, 0.016, 0.012)  # box riding on the ring (radial, tangential, vertical)
+# Box riding on the ring (radial, tangential, vertical): its inner face 1 mm outside the grasping
+# fingers' base cylinders (FINGER_BASE_RADIUS + LINK_RADIUS = 54 mm), so the ring passes them.
+CARRIAGE_SIZE = (0.014, 0.016, 0.012)
 CARRIAGE_MASS = 0.030  # carriage with the bending motor
 # The sensing finger's fixed proximal part: ring to bending joint (the paper gives no dimension).
 # Level with the held object the sensors measure its sides, the contacts; they cannot see a top

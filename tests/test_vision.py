@@ -451,6 +451,15 @@ def held_box(hand):
     return box, centre
 
 
+def finger1_aside(hand, twist: float = -0.8):
+    """The neutral configuration with finger 1 twisted aside by ``twist`` (rad): upright, it stands
+    where the laser's mast must be to light the held box's face from ``held_box``'s centre +
+    (0.2, 0.05, 0.05)."""
+    q0 = hand.neutral()
+    q0[hand.finger_dofs("finger1")[0]] = twist
+    return q0
+
+
 def test_aiming_on_the_paper_hand_measures_the_target(paper_hand):
     box, centre = held_box(paper_hand)
     caster = RayCaster(box)
@@ -621,11 +630,12 @@ def test_encoder_error_propagates_through_the_kinematics(paper_hand):
     """
     box, centre = held_box(paper_hand)
     start = centre + np.array([0.2, 0.05, 0.05])
+    q0 = finger1_aside(paper_hand)
     range_ratios, angle_ratios = [], []
     for aim in ([-0.95, -0.25, -0.2], [-0.95, -0.3, -0.28], [-0.95, -0.27, -0.24]):
         direction = np.array(aim) / np.linalg.norm(aim)
         target = RayCaster(box).first_hits(start[None], direction[None])[0][0]
-        q, ok, why = aim_sensors(paper_hand, target, box)
+        q, ok, why = aim_sensors(paper_hand, target, box, q0)
         assert ok, why
         laser = paper_hand.frame_pose(q, "laser")
         truth = ray_caster_range(box, laser)
@@ -1225,7 +1235,7 @@ def test_pose_jacobians_agree_with_twisting_every_pose(paper_hand, monkeypatch):
     direction = np.array([-0.95, -0.25, -0.2]) / np.linalg.norm([-0.95, -0.25, -0.2])
     start = centre + np.array([0.2, 0.05, 0.05])
     target = RayCaster(held).first_hits(start[None], direction[None])[0][0]
-    q, ok, why = aim_sensors(paper_hand, target, held)
+    q, ok, why = aim_sensors(paper_hand, target, held, finger1_aside(paper_hand))
     assert ok, why
     assert measure_with_hand(paper_hand, q, held, rng=1).valid
     assert len(calls) == 2
@@ -1260,7 +1270,7 @@ def test_aimings_reuse_what_the_grasping_fingers_do_not_change(paper_hand, monke
     from graspopt.vision import aiming
 
     box, centre = held_box(paper_hand)
-    q0 = paper_hand.neutral()
+    q0 = finger1_aside(paper_hand, 0.4)  # twisted the other way, finger 1 backed off 4 cm blocks the beam
     direction = np.array([-0.95, -0.25, -0.2]) / np.linalg.norm([-0.95, -0.25, -0.2])
     start = centre + np.array([0.2, 0.05, 0.05])
     target = RayCaster(box).first_hits(start[None], direction[None])[0][0]
@@ -1420,3 +1430,94 @@ def test_vision_surface_asks_reach_only_where_kept_and_keeps_what_the_full_tiers
         points, normals = surface.points[dropped], surface.normals[dropped]
         lit = laser_reachable(paper_hand, placed[k], points, normals, min_range=C._LASER_MIN_RANGE)
         assert dropped.any() and not lit.any()
+
+
+# ------------------------------------------------- the sensing fingers clear of the other fingers
+
+
+def test_sensing_clashes_agree_with_coal_distances(paper_hand):
+    """graspopt.collision.sensing_clashes against coal's distance between every pair of a sensing
+    finger's geometry and another finger's, at random configurations (an independent computation:
+    no broad phase); and a known clash, the laser's mast inside finger 3 bent out over the ring."""
+    import coal
+    import pinocchio as pin
+
+    from graspopt.collision import carried_geometries, sensing_clashes
+
+    hand = paper_hand
+    model = hand.collision_model
+    data = model.createData()
+    geoms = list(model.geometryObjects)
+    owned = {n: carried_geometries(hand, geoms, s) for n, s in {**hand.fingers, **hand.sensors}.items()}
+    rng = np.random.default_rng(0)
+    clashing = 0
+    for _ in range(60):
+        q = rng.uniform(hand.lower, hand.upper)
+        pin.updateGeometryPlacements(hand.model, hand.model.createData(), model, data, q)
+        for sensor in hand.sensors:
+            expected = []
+            others = set().union(*(g for n, g in owned.items() if n != sensor))
+            for i in sorted(owned[sensor]):
+                for j in sorted(others):
+                    Mi, Mj = data.oMg[i], data.oMg[j]
+                    d = coal.distance(
+                        geoms[i].geometry,
+                        coal.Transform3s(Mi.rotation, Mi.translation),
+                        geoms[j].geometry,
+                        coal.Transform3s(Mj.rotation, Mj.translation),
+                        coal.DistanceRequest(),
+                        coal.DistanceResult(),
+                    )
+                    if d <= 0:
+                        expected.append(f"{geoms[i].name}/{geoms[j].name}")
+            assert sensing_clashes(hand, q, sensor) == expected
+            clashing += bool(expected)
+    assert clashing >= 5  # the random configurations do meet clashes
+    q = hand.neutral()
+    laser, finger3 = hand.finger_dofs("laser"), hand.finger_dofs("finger3")
+    q[laser[:2]] = 1.23, q[laser[1]]
+    q[finger3[:2]] = 0.2, -0.52
+    assert "laser_carriage_1/finger3_proximal_0" in sensing_clashes(hand, q, "laser", other_sensors=False)
+    q[laser[0]] += np.pi / 2
+    assert sensing_clashes(hand, q, "laser", other_sensors=False) == []
+    with pytest.raises(GraspError, match="unknown sensing finger 'nose'"):
+        sensing_clashes(hand, q, "nose")
+
+
+def test_ring_carriages_pass_the_grasping_fingers_bases(paper_hand):
+    """The rings run around the palm: at every ring angle (grasping fingers upright) neither sensing
+    finger's carriage or mast touches a grasping finger."""
+    from graspopt.collision import sensing_clashes
+
+    q = paper_hand.neutral()
+    for sensor in paper_hand.sensors:
+        ring = paper_hand.finger_dofs(sensor)[0]
+        for angle in np.linspace(paper_hand.lower[ring], paper_hand.upper[ring], 181):
+            q_ring = q.copy()
+            q_ring[ring] = angle
+            assert sensing_clashes(paper_hand, q_ring, sensor, other_sensors=False) == [], angle
+
+
+def test_planned_grasps_and_their_aimings_keep_the_sensing_fingers_clear(paper_hand):
+    """No grasp the planner returns, and no aiming the sensor measures from, has a sensing finger
+    inside another finger (the box and two random objects, vision on)."""
+    import graspopt
+    from graspopt.collision import sensing_clashes
+    from graspopt.vision import aiming
+
+    aimed = []
+    original = aiming.aimings
+
+    def recording(*args, **kwargs):
+        for q, why in original(*args, **kwargs):
+            if q is not None:
+                aimed.append(q)
+            yield q, why
+
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setattr(aiming, "aimings", recording)
+        grasps = [g for name in ("box", "random/003", "random/006") for g in graspopt.plan(paper_hand, name)]
+    assert len(grasps) >= 10 and len(aimed) >= 30
+    for q in [g.q for g in grasps] + aimed:
+        for sensor in paper_hand.sensors:
+            assert sensing_clashes(paper_hand, q, sensor) == []

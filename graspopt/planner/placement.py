@@ -18,7 +18,13 @@ import itertools
 
 import numpy as np
 
-from ..collision import TIP_PENETRATION_TOL, CollisionChecker, object_geometry, tip_penetration
+from ..collision import (
+    TIP_PENETRATION_TOL,
+    CollisionChecker,
+    object_geometry,
+    sensing_clashes,
+    tip_penetration,
+)
 from ..ik import solve_ik
 from .result import Rejection
 
@@ -175,15 +181,21 @@ class HandPlacement:
         return None
 
 
-def clear_sensors(hand, q, checker: CollisionChecker):
-    """Move sensing fingers that hit the object to a collision-free pose; the new q, or None.
+def _sensor_blocked(hand, q, checker: CollisionChecker, name: str, geometries) -> bool:
+    """Whether sensing finger ``name`` (its ``geometries``) is in the object or another finger at ``q``."""
+    return bool(checker.colliding_links(q, only=geometries) or sensing_clashes(hand, q, name))
 
-    A sensing finger in the object is moved to the pose nearest its current one (in the sum of
-    joint changes) on a grid of :data:`_SENSOR_GRID` values per joint that clears the object.
+
+def clear_sensors(hand, q, checker: CollisionChecker):
+    """Move sensing fingers that hit the object or another finger to a clear pose; the new q, or None.
+
+    A sensing finger in the object or in another finger's links (:func:`graspopt.collision.sensing_clashes`)
+    is moved to the pose nearest its current one (in the sum of joint changes) on a grid of
+    :data:`_SENSOR_GRID` values per joint that clears both.
     """
     q = np.array(q, dtype=float)
     for name, geometries in checker.sensor_geometries.items():
-        if not geometries or not checker.colliding_links(q, only=geometries):
+        if not geometries or not _sensor_blocked(hand, q, checker, name, geometries):
             continue
         dofs = hand.finger_dofs(name)
         grids = [np.linspace(hand.lower[d], hand.upper[d], _SENSOR_GRID) for d in dofs]
@@ -192,7 +204,7 @@ def clear_sensors(hand, q, checker: CollisionChecker):
         poses = sorted(itertools.product(*grids), key=lambda p: float(np.abs(np.subtract(p, current)).sum()))
         for pose in poses:
             q[dofs] = pose
-            if not checker.colliding_links(q, only=geometries):
+            if not _sensor_blocked(hand, q, checker, name, geometries):
                 break
         else:
             return None

@@ -22,6 +22,7 @@ import weakref
 import numpy as np
 
 from .._validate import as_hand, as_real, as_vector
+from ..collision import sensing_clashes
 from ..errors import GraspError
 from ..ik import frame_pose_table, joint_grid, move_tip
 from .camera import Camera
@@ -446,7 +447,7 @@ def aimings(
             )
             failure = max(failure, (1, why))
             continue
-        why = _check_beam(T_L, target, caster, hand_caster)
+        why = _check_beam(T_L, target, caster, hand_caster) or _clash_text(hand, q_laser, "laser", False)
         if why:
             failure = max(failure, (4, why))
             continue
@@ -471,6 +472,9 @@ def aimings(
             why = ""
             if caster is not None:
                 why = _check_sight(T_C, target, grazing_deg, normal, caster, hand_caster)
+            q = q_laser.copy()
+            q[eye_dofs[:2]] = eye_values[k]
+            why = why or _clash_text(hand, q, "eye")
             stage = 4
             if not why and mesh is not None and verify:
                 why = measure_cross(
@@ -484,8 +488,6 @@ def aimings(
                 ).reason
                 stage = 5
             if not why:
-                q = q_laser.copy()
-                q[eye_dofs[:2]] = eye_values[k]
                 yield q, ""
                 continue
             failure = max(failure, (stage, why))
@@ -684,6 +686,16 @@ def _first_hit_before(caster, origin, target) -> bool:
     length = np.linalg.norm(target - origin)
     _, distance = caster.first_hits(origin[None], ((target - origin) / length)[None])
     return bool(distance[0] < length - 1e-4)
+
+
+def _clash_text(hand, q, sensor: str, other_sensors: bool = True) -> str:
+    """Why sensing finger ``sensor`` cannot be at ``q`` (a link of it inside another finger's), or ""."""
+    clashes = sensing_clashes(hand, q, sensor, other_sensors)
+    if not clashes:
+        return ""
+    own, other = clashes[0].split("/")
+    finger = "laser" if sensor == "laser" else "eyed"
+    return f"blocked by the hand: the {finger} finger's {own} would pass through {other}"
 
 
 def _check_beam(T_L, target, caster, hand_caster):

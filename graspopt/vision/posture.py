@@ -25,6 +25,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .._validate import as_count, as_flag, as_float_array, as_hand, as_real, as_vector, unit_rows
+from ..collision import sensing_clashes
 from ..errors import GraspError
 from ..objects import check_mesh
 from .camera import Camera, as_pose, look_at
@@ -373,6 +374,8 @@ def scan_with_hand(
         for bend in bends:
             q = q0.copy()
             q[laser_dofs[:2]] = ring, bend
+            if sensing_clashes(hand, q, "laser", other_sensors=False):
+                continue  # the laser finger cannot pass through a grasping finger
             T_L = hand.frame_pose(q, laser_frame)
             spot, _, face = caster.first_hits(T_L[None, :3, 3], T_L[None, :3, 2], faces=True)
             if not np.isfinite(spot[0, 0]):
@@ -381,9 +384,8 @@ def scan_with_hand(
             score, why = view_scores(
                 T_L, eye_poses, spot[0], camera, margin_px, min_triangulation_deg, -outward, grazing_deg
             )
-            if why:
+            if why or not _place_eye(hand, q, eye_dofs, eye_values, score):
                 continue
-            q[eye_dofs[:2]] = eye_values[int(np.argmax(score))]
             meas = measure_with_hand(
                 hand,
                 q,
@@ -462,6 +464,16 @@ def _free_text(free: np.ndarray) -> str:
         along = "xyz"[k] if abs(axis[k]) > 0.9 * np.linalg.norm(axis) else np.array2string(axis, precision=2)
         words.append(f"{part} {'about' if part == 'rotation' else 'along'} {along}")
     return "the " + " and the ".join(words) + " unobserved"
+
+
+def _place_eye(hand, q, eye_dofs, eye_values, score, max_tries: int = 12) -> bool:
+    """``q``'s eyed-finger joints set, in place, to the best-scoring grid posture (of the first
+    ``max_tries``) whose links clear the other fingers'; False when none does."""
+    for k in np.argsort(-score, kind="stable")[: min(max_tries, int(np.isfinite(score).sum()))]:
+        q[eye_dofs[:2]] = eye_values[k]
+        if not sensing_clashes(hand, q, "eye"):
+            return True
+    return False
 
 
 def measure_posture(

@@ -313,16 +313,16 @@
     <inertial>
       <origin xyz="0.062 0 0.0171428571429" rpy="0 0 0"/>
       <mass value="0.042"/>
-      <inertia ixx="4.72321428571e-05" ixy="0" ixz="0" iyy="4.72321428571e-05" iyz="0" izz="1.43e-06"/>
+      <inertia ixx="4.72321428571e-05" ixy="0" ixz="0" iyy="4.70821428571e-05" iyz="0" izz="1.28e-06"/>
     </inertial>
     <visual>
       <origin xyz="0.062 0 0" rpy="0 0 0"/>
-      <geometry><box size="0.016 0.016 0.012"/></geometry>
+      <geometry><box size="0.014 0.016 0.012"/></geometry>
       <material name="motor"/>
     </visual>
     <collision>
       <origin xyz="0.062 0 0" rpy="0 0 0"/>
-      <geometry><box size="0.016 0.016 0.012"/></geometry>
+      <geometry><box size="0.014 0.016 0.012"/></geometry>
     </collision>
     <visual>
       <origin xyz="0.077 0 0.06" rpy="0 0.244978663127 0"/>
@@ -384,16 +384,16 @@
     <inertial>
       <origin xyz="0.062 0 0.0171428571429" rpy="0 0 0"/>
       <mass value="0.042"/>
-      <inertia ixx="4.72321428571e-05" ixy="0" ixz="0" iyy="4.72321428571e-05" iyz="0" izz="1.43e-06"/>
+      <inertia ixx="4.72321428571e-05" ixy="0" ixz="0" iyy="4.70821428571e-05" iyz="0" izz="1.28e-06"/>
     </inertial>
     <visual>
       <origin xyz="0.062 0 0" rpy="0 0 0"/>
-      <geometry><box size="0.016 0.016 0.012"/></geometry>
+      <geometry><box size="0.014 0.016 0.012"/></geometry>
       <material name="motor"/>
     </visual>
     <collision>
       <origin xyz="0.062 0 0" rpy="0 0 0"/>
-      <geometry><box size="0.016 0.016 0.012"/></geometry>
+      <geometry><box size="0.014 0.016 0.012"/></geometry>
     </collision>
     <visual>
       <origin xyz="0.077 0 0.06" rpy="0 0.244978663127 0"/>
