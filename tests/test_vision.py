@@ -801,15 +801,19 @@ _HELD: dict = {}
 
 
 def held_after_mujoco(hand, name):
-    """``(mesh, grasp, hold)``: the best grasp planned with the defaults (paper hand, vision on) and
-    its MuJoCo hold; computed once per object for the module."""
+    """``(mesh, grasp, hold)``: the best of the grasps planned with the defaults (paper hand, vision
+    on) that MuJoCo holds, and its hold (the last one tried when none holds); computed once per
+    object for the module."""
     if name not in _HELD:
         import graspopt
         from graspopt.sim import simulate_hold
 
         mesh = graspopt.load_object(name)
-        grasp = graspopt.plan(hand, mesh)[0]
-        _HELD[name] = (mesh, grasp, simulate_hold(hand, mesh, grasp, mass=0.1))
+        for grasp in graspopt.plan(hand, mesh):
+            hold = simulate_hold(hand, mesh, grasp, mass=0.1)
+            if hold.held:
+                break
+        _HELD[name] = (mesh, grasp, hold)
     return _HELD[name]
 
 
