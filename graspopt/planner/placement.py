@@ -182,16 +182,17 @@ class HandPlacement:
 
 
 def _sensor_blocked(hand, q, checker: CollisionChecker, name: str, geometries) -> bool:
-    """Whether sensing finger ``name`` (its ``geometries``) is in the object or another finger at ``q``."""
-    return bool(checker.colliding_links(q, only=geometries) or sensing_clashes(hand, q, name))
+    """Whether sensing finger ``name`` (its ``geometries``) is in the object or a grasping finger at ``q``
+    (not checked against the other sensing finger: :func:`graspopt.vision.aiming.aimings`)."""
+    return bool(checker.colliding_links(q, only=geometries) or sensing_clashes(hand, q, name, False))
 
 
 def clear_sensors(hand, q, checker: CollisionChecker):
-    """Move sensing fingers that hit the object or another finger to a clear pose; the new q, or None.
+    """Move sensing fingers that hit the object or a grasping finger to a clear pose; the new q, or None.
 
-    A sensing finger in the object or in another finger's links (:func:`graspopt.collision.sensing_clashes`)
-    is moved to the pose nearest its current one (in the sum of joint changes) on a grid of
-    :data:`_SENSOR_GRID` values per joint that clears both.
+    A sensing finger in the object or in a grasping finger's links
+    (:func:`graspopt.collision.sensing_clashes`) is moved to the pose nearest its current one (in the
+    sum of joint changes) on a grid of :data:`_SENSOR_GRID` values per joint that clears both.
     """
     q = np.array(q, dtype=float)
     for name, geometries in checker.sensor_geometries.items():

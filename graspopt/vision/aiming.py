@@ -447,7 +447,7 @@ def aimings(
             )
             failure = max(failure, (1, why))
             continue
-        why = _check_beam(T_L, target, caster, hand_caster) or _clash_text(hand, q_laser, "laser", False)
+        why = _check_beam(T_L, target, caster, hand_caster) or _clash_text(hand, q_laser, "laser")
         if why:
             failure = max(failure, (4, why))
             continue
@@ -688,8 +688,12 @@ def _first_hit_before(caster, origin, target) -> bool:
     return bool(distance[0] < length - 1e-4)
 
 
-def _clash_text(hand, q, sensor: str, other_sensors: bool = True) -> str:
-    """Why sensing finger ``sensor`` cannot be at ``q`` (a link of it inside another finger's), or ""."""
+def _clash_text(hand, q, sensor: str, other_sensors: bool = False) -> str:
+    """Why sensing finger ``sensor`` cannot be at ``q`` (a link of it inside a grasping finger's), or "".
+
+    The sensing fingers are not checked against each other: the paper hand's two rings carry them at
+    one radius, where their carriages and masts could never pass (a model to fix, not a constraint).
+    """
     clashes = sensing_clashes(hand, q, sensor, other_sensors)
     if not clashes:
         return ""

@@ -468,10 +468,10 @@ def _free_text(free: np.ndarray) -> str:
 
 def _place_eye(hand, q, eye_dofs, eye_values, score, max_tries: int = 12) -> bool:
     """``q``'s eyed-finger joints set, in place, to the best-scoring grid posture (of the first
-    ``max_tries``) whose links clear the other fingers'; False when none does."""
+    ``max_tries``) whose links clear the grasping fingers'; False when none does."""
     for k in np.argsort(-score, kind="stable")[: min(max_tries, int(np.isfinite(score).sum()))]:
         q[eye_dofs[:2]] = eye_values[k]
-        if not sensing_clashes(hand, q, "eye"):
+        if not sensing_clashes(hand, q, "eye", other_sensors=False):
             return True
     return False
 
