@@ -620,7 +620,7 @@ def _calibration_terms(errors: SensorErrors):
     """Twist columns ``(6, 12)`` for the laser and the camera: each device's own 6 calibration errors."""
     if errors.calibration_mm == 0 and errors.calibration_deg == 0:
         return None
-    per_device = np.diag([errors.calibration_mm * 1e-3] * 3 + [math.radians(errors.calibration_deg)] * 3)
+    per_device = np.diag(errors.calibration_sigma())
     laser = np.hstack([per_device, np.zeros((6, 6))])
     cam = np.hstack([np.zeros((6, 6)), per_device])
     return laser, cam
@@ -730,16 +730,13 @@ def measure_with_hand(
     gen = _rng(rng)
     q = hand.check_q(q)
     T_L, T_C = hand.frame_pose(q, laser_frame), hand.frame_pose(q, camera_frame)
-    terms, actual = {}, (T_L, T_C)
+    terms = {}
     if errors.encoder_deg > 0:
-        dofs = np.concatenate([hand.finger_dofs("laser")[:2], hand.finger_dofs("eye")[:2]])
-        sigma = math.radians(errors.encoder_deg)
+        dofs, sigma = encoder_joints(hand), math.radians(errors.encoder_deg)
         J_L = hand.frame_jacobian(q, laser_frame)[:, dofs] * sigma
         J_C = hand.frame_jacobian(q, camera_frame)[:, dofs] * sigma
         terms["encoder"] = (J_L, J_C)
-        q_actual = q.copy()
-        q_actual[dofs] += sigma * gen.normal(size=len(dofs))
-        actual = (hand.frame_pose(q_actual, laser_frame), hand.frame_pose(q_actual, camera_frame))
+    actual = actual_sensor_poses(hand, q, errors, gen)
     return measure_cross(
         mesh,
         T_L,
@@ -753,6 +750,24 @@ def measure_with_hand(
         _pose_terms=terms,
         **options,
     )
+
+
+def encoder_joints(hand) -> np.ndarray:
+    """The v-indices (4,) of the sensing fingers' ring and bend joints, laser then eye: the joints
+    whose encoder error moves the sensor poses."""
+    return np.concatenate([hand.finger_dofs("laser")[:2], hand.finger_dofs("eye")[:2]])
+
+
+def actual_sensor_poses(hand, q, errors: SensorErrors, rng: np.random.Generator):
+    """The laser's and the camera's true poses ``(4, 4), (4, 4)`` when the hand believes it is at ``q``:
+    at ``q`` plus one draw of the encoder error of :func:`encoder_joints` (``errors.encoder_deg``, rad
+    standard deviation per joint; ``q``'s own poses when it is 0)."""
+    laser_frame, camera_frame = sensor_frames(hand)
+    q_actual = np.array(q, dtype=float)
+    if errors.encoder_deg > 0:
+        dofs = encoder_joints(hand)
+        q_actual[dofs] += math.radians(errors.encoder_deg) * rng.normal(size=len(dofs))
+    return hand.frame_pose(q_actual, laser_frame), hand.frame_pose(q_actual, camera_frame)
 
 
 def sensor_frames(hand) -> tuple[str, str]:

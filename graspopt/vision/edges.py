@@ -36,7 +36,7 @@ import numpy as np
 from .._validate import as_count, as_real
 from ..errors import GraspError
 from .camera import Camera, as_pose, twisted_pose
-from .cross import sensor_frames
+from .cross import actual_sensor_poses, sensor_frames
 from .rays import first_hits_among, ray_caster
 from .sensor_errors import SensorErrors
 
@@ -97,8 +97,7 @@ def stripe_ends(
     gen = rng if isinstance(rng, np.random.Generator) else np.random.default_rng(rng)
     act_L, act_C = (T_L, T_C) if actual_poses is None else (as_pose(p, "actual_poses") for p in actual_poses)
     if errors.calibration_mm + errors.calibration_deg > 0:  # one draw per exposure, laser then camera
-        sigma = np.array([errors.calibration_mm * 1e-3] * 3 + [math.radians(errors.calibration_deg)] * 3)
-        draw = gen.normal(size=(2, 6)) * sigma
+        draw = gen.normal(size=(2, 6)) * errors.calibration_sigma()
         act_L, act_C = twisted_pose(act_L, draw[0]), twisted_pose(act_C, draw[1])
     scene = (caster,) if occluders is None else (caster, ray_caster(occluders))
 
@@ -276,12 +275,7 @@ def stripe_ends_with_hand(
     gen = rng if isinstance(rng, np.random.Generator) else np.random.default_rng(rng)
     q = hand.check_q(q)
     believed = hand.frame_pose(q, laser_frame), hand.frame_pose(q, camera_frame)
-    actual = believed
-    if errors.encoder_deg > 0:
-        dofs = np.concatenate([hand.finger_dofs("laser")[:2], hand.finger_dofs("eye")[:2]])
-        q_actual = q.copy()
-        q_actual[dofs] += math.radians(errors.encoder_deg) * gen.normal(size=len(dofs))
-        actual = hand.frame_pose(q_actual, laser_frame), hand.frame_pose(q_actual, camera_frame)
+    actual = actual_sensor_poses(hand, q, errors, gen)
     return stripe_ends(
         mesh,
         *believed,

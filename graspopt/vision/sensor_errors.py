@@ -43,7 +43,10 @@ Defaults and where they come from
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, replace
+
+import numpy as np
 
 from .._validate import as_real
 from ..errors import GraspError
@@ -89,6 +92,11 @@ class SensorErrors:
     def exact(cls) -> SensorErrors:
         """No error of any kind: the measurement is the mesh's geometry."""
         return cls(0.0, 0.0, 0.0, 0.0, 0.0)
+
+    def calibration_sigma(self) -> np.ndarray:
+        """Standard deviations (6,) of one device's extrinsic calibration twist ``(v, omega)``: metres
+        along each axis, then radians about each."""
+        return np.array([self.calibration_mm * 1e-3] * 3 + [math.radians(self.calibration_deg)] * 3)
 
     def only(self, *terms: str) -> SensorErrors:
         """These errors with every term outside ``terms`` (names in :data:`ERROR_TERMS`) switched off."""
