@@ -1049,33 +1049,7 @@ def test_stripe_ends_lie_on_the_creases_where_the_stripes_leave_the_face():
         stripe_ends(box, laser, cam, errors=0.2)
 
 
-# --- Pointing a sensing finger: the Levenberg-Marquardt against a closed form (helper "aim") ---
-
-
-def _pointing_roots(chain, target):
-    """Every ``(ring, bend)`` putting the beam's line through ``target``, either way along it, by the
-    Paden-Kahan subproblems: the beam is perpendicular to the bend axis and meets it at ``b``, so it
-    sweeps the plane through ``b`` normal to the bend axis. The ring angle ``r`` puts the target in
-    that plane, ``omega_2 . (R(omega_1, -r) (p - c_1) + c_1 - b) = 0``, an equation
-    ``A cos r + B sin r = C`` (two roots), then the bend turns ``z`` onto ``+-(p' - b)``."""
-    (w1, w2), (c1, c2) = chain.axes, chain.points
-    o_ref, z_ref = chain.T_ref[:3, 3], chain.T_ref[:3, 2]
-    assert abs(z_ref @ w2) < 1e-12 and abs(np.cross(z_ref, w2) @ (c2 - o_ref)) < 1e-12  # the premise
-    b = o_ref + z_ref * (z_ref @ (c2 - o_ref))
-    u = target - c1
-    along_ring = w1 * (w1 @ u)
-    across = u - along_ring
-    A, B, C = w2 @ across, -(w2 @ np.cross(w1, u)), w2 @ (b - c1 - along_ring)
-    rho = np.hypot(A, B)
-    if rho <= abs(C):
-        return np.empty((0, 2))
-    roots = []
-    for ring in np.arctan2(B, A) + np.array([1.0, -1.0]) * np.arccos(C / rho):
-        moved = along_ring + np.cos(ring) * across - np.sin(ring) * np.cross(w1, u) + c1
-        v = (moved - b) / np.linalg.norm(moved - b)
-        for sign in (1.0, -1.0):
-            roots.append([ring, np.arctan2(w2 @ np.cross(z_ref, sign * v), z_ref @ (sign * v))])
-    return chain.theta_ref + np.array(roots)
+# --- Pointing a sensing finger: the closed form against the hand's kinematics and the iterative search ---
 
 
 def _pointing_targets(hand, frame, dofs, rng, n):
@@ -1110,13 +1084,20 @@ def _pointing_targets(hand, frame, dofs, rng, n):
     return chain, targets
 
 
+def _iterative_pointing(monkeypatch):
+    """point_finger's iterative search (the path of a sensing finger that is not a pan-tilt)."""
+    from graspopt.vision.chain import SensorChain
+
+    monkeypatch.setattr(SensorChain, "pan_tilt", property(lambda self: False))
+
+
 @pytest.mark.parametrize("finger", ["laser", "eye"])
-def test_pointing_solutions_are_the_closed_forms_roots(paper_hand, finger):
-    """point_finger's solutions on 250 targets (both branches, near the bend's limits, behind the
-    frame, anywhere, near the ring axis) against the closed form's roots within the limits with the
-    target in front (checked with Pinocchio's frame pose): each solution is one of them (to the
-    angles its miss tolerance allows), it finds one root always and every root for nearly all targets
-    away from the ring axis."""
+def test_pointing_roots_put_the_axis_through_the_target(paper_hand, finger, monkeypatch):
+    """The closed-form roots on 250 targets (both branches, near the bend's limits, behind the frame,
+    anywhere, near the ring axis): Pinocchio's frame pose at each puts the axis line through the
+    target (1e-12 m); point_finger returns exactly those within the limits with the target in front,
+    nearest the start first; the iterative search from five starts finds none that is not one of them
+    (to the angles its miss tolerance allows)."""
     from graspopt.vision import point_finger
 
     tol = 1e-7
@@ -1124,10 +1105,13 @@ def test_pointing_solutions_are_the_closed_forms_roots(paper_hand, finger):
     frame, dofs = paper_hand.sensors[finger].tip_frame, paper_hand.finger_dofs(finger)
     lo, hi = paper_hand.lower[dofs], paper_hand.upper[dofs]
     chain, targets = _pointing_targets(paper_hand, frame, dofs, rng, 50)
-    all_found = 0
+    assert chain.pan_tilt
+    starts = [rng.uniform(lo, hi) for _ in targets]
+    closed, iterative = [], []
     for kind, target in targets:
         roots = []
-        for root in _pointing_roots(chain, target):
+        for root in chain.pointing_roots(target)[0]:
+            assert np.isfinite(root).all(), kind  # off the ring's axis line, the ring has two roots
             # The ring is a full turn; the bend's range is shorter than a turn: one value is inside.
             turns = np.round((root[1] - (lo[1] + hi[1]) / 2) / (2 * np.pi))
             root = np.array([root[0], root[1] - 2 * np.pi * turns])
@@ -1139,31 +1123,45 @@ def test_pointing_solutions_are_the_closed_forms_roots(paper_hand, finger):
             if lo[1] <= root[1] <= hi[1] and T[:3, 2] @ d > 0:
                 # A miss of tol moves the joints by up to tol / (the derivative's least singular value).
                 de = chain.axis_residuals(root[None], target)[1][0]
-                slack = 2 * tol / np.linalg.svd(de, compute_uv=False)[-1]
-                roots.append((root, slack))
-        q0 = paper_hand.neutral()
-        q0[dofs] = rng.uniform(lo, hi)
-        solutions, miss = point_finger(paper_hand, q0, finger, target, tol=tol)
+                roots.append((root, 2 * tol / np.linalg.svd(de, compute_uv=False)[-1]))
         assert roots, kind  # every target is in front of some posture (see _pointing_targets)
-        assert solutions and miss <= tol  # at least one branch, always
+        closed.append(roots)
+    for (kind, target), roots, start in zip(targets, closed, starts, strict=True):
+        q0 = paper_hand.neutral()
+        q0[dofs] = start
+        solutions, miss = point_finger(paper_hand, q0, finger, target, tol=tol)
+        assert miss < 1e-12 and len(solutions) == len(roots), kind
+        found = np.array([s[dofs] for s in solutions])
+        for root, _ in roots:
+            assert np.abs(np.angle(np.exp(1j * (found - root)))).max(axis=1).min() < 1e-9
+        turned = np.abs(np.angle(np.exp(1j * (found - start)))).sum(axis=1)
+        assert np.all(np.diff(turned) >= 0)  # nearest the start first
+    _iterative_pointing(monkeypatch)
+    for (kind, target), roots, start in zip(targets, closed, starts, strict=True):
+        q0 = paper_hand.neutral()
+        q0[dofs] = start
+        solutions, miss = point_finger(paper_hand, q0, finger, target, tol=tol)
+        assert solutions and miss <= tol, kind  # at least one branch, always
         for solution in solutions:
             assert np.all((lo <= solution[dofs]) & (solution[dofs] <= hi))
             gaps = [np.abs(np.angle(np.exp(1j * (solution[dofs] - r)))).max() / slack for r, slack in roots]
             assert min(gaps) < 1.0
-        all_found += len(solutions) == len(roots) and kind != "ring axis"
-    # Near the ring axis the two ring roots are a turn's half apart and the starts find one of them
-    # about half the time; elsewhere the five starts miss a branch for about 1 target in 30.
-    assert all_found >= 0.9 * sum(kind != "ring axis" for kind, _ in targets)
+        iterative.append(len(solutions) == len(roots) or kind == "ring axis")
+    # Elsewhere than near the ring axis the iterative search's five starts miss a branch for about
+    # 1 target in 30: the closed form finds both.
+    assert np.mean(iterative) >= 0.9
 
 
 def test_pointing_with_the_hands_kinematics_agrees(paper_hand, monkeypatch):
-    """point_finger on the product of exponentials and on the hand's own kinematics (Pinocchio, the
-    path for a hand whose chain check fails): the same solutions, in the same order, and misses."""
+    """point_finger's iterative search on the product of exponentials and on the hand's own
+    kinematics (Pinocchio, the path for a hand whose chain check fails): the same solutions, in the
+    same order, and misses."""
     from graspopt.vision import aiming
 
     rng = np.random.default_rng(3)
     frame, dofs = paper_hand.sensors["laser"].tip_frame, paper_hand.finger_dofs("laser")
     _, targets = _pointing_targets(paper_hand, frame, dofs, rng, 2)
+    _iterative_pointing(monkeypatch)
     runs = []
     for use_chain in (True, False):
         if not use_chain:

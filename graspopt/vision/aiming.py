@@ -8,11 +8,14 @@ frame at ``o(theta)`` with axis ``z(theta)``, the residual is the part of ``d = 
            \\frac{\\partial e}{\\partial \\theta_j} = -(I - z z^T) \\frac{\\partial o}{\\partial \\theta_j}
            - \\dot z_j (z \\cdot d) - z (\\dot z_j \\cdot d), \\quad \\dot z_j = \\omega_j \\times z,
 
-with ``(v_j, omega_j)`` the columns of the world-aligned frame Jacobian; Levenberg-Marquardt
+with ``(v_j, omega_j)`` the columns of the world-aligned frame Jacobian. The solutions are those
+with ``e = 0`` and ``z . d > 0`` within the joint limits (:func:`point_finger`). On a pan-tilt finger
+(the paper hand's: the axis perpendicular to the bend's and meeting it) they are the closed form's
+(:meth:`graspopt.vision.chain.SensorChain.pointing_roots`: at most two, found for many targets at
+once); otherwise, and for the closest miss when no root is admissible, Levenberg-Marquardt
 clipped to the joint limits (two unknowns: a few iterations, no solver overhead) from several
-starts finds the solutions with ``e = 0`` and ``z . d > 0`` (:func:`point_finger`). The laser aims
-its beam that way; the eyed finger is placed by a search over its joint grid instead (see
-:func:`aim_sensors`).
+starts. The laser aims its beam that way; the eyed finger is placed by a search over its joint grid
+instead (see :func:`aim_sensors`).
 """
 
 from __future__ import annotations
@@ -58,15 +61,17 @@ def point_finger(hand, q0, finger: str, target, n_starts: int = 4, tol: float = 
     target : (3,) float
         Point in the hand frame.
     n_starts : int
-        Starts besides ``q0``: the best-pointing postures of a (ring, bend) grid, at distinct ring
-        angles.
+        The iterative search's starts besides ``q0``: the best-pointing postures of a (ring, bend)
+        grid, at distinct ring angles.
     tol : float
         Largest accepted miss distance of the axis, metres.
 
     Returns
     -------
     list of (nq,) float
-        Distinct solutions within the joint limits, best first (the target in front of the frame).
+        Distinct solutions within the joint limits with the target in front of the frame: a
+        pan-tilt finger's closed-form roots nearest ``q0`` first (the sum of the joints' turns),
+        else the iterative search's in the order of its starts.
     float
         The smallest miss distance reached (metres), for the failure message.
     """
@@ -88,6 +93,17 @@ def point_finger(hand, q0, finger: str, target, n_starts: int = 4, tol: float = 
         return qq
 
     chain = sensor_chain(hand, spec.tip_frame, dofs)
+    if chain is not None and chain.pan_tilt:
+        roots, admissible, miss = _pointing_solutions(chain, target[None], lo, hi, full_turn, tol)
+        found = roots[0, admissible[0]]
+        if len(found):
+            # Nearest the current posture first (the sum of the joints' turns, a ring's modulo a turn).
+            turns = np.where(full_turn, np.angle(np.exp(1j * (found - q[dofs]))), found - q[dofs])
+            found = found[np.argsort(np.abs(turns).sum(axis=1), kind="stable")]
+            same = _same_angles(found, full_turn)
+            kept = [i for i in range(len(found)) if not any(same[i][j] for j in range(i))]
+            return [with_joints(theta) for theta in found[kept]], float(miss[0, admissible[0]].min())
+        # No root within the limits in front: the iterative search below reports the closest miss.
     if chain is not None:
 
         def residuals(theta):
@@ -115,6 +131,34 @@ def point_finger(hand, q0, finger: str, target, n_starts: int = 4, tol: float = 
         if not any(same[i][j] for j in kept):
             kept.append(i)
     return [with_joints(theta) for theta in found[kept]], best
+
+
+def _pointing_solutions(chain, targets, lo, hi, full_turn, tol):
+    """A pan-tilt chain's closed-form pointing roots (:meth:`SensorChain.pointing_roots`) at
+    ``targets (n, 3)``, wrapped into the joint limits ``lo, hi (2,)`` (a ``full_turn`` joint modulo a
+    turn, the other by the turns that bring it nearest the middle of its range).
+
+    Returns
+    -------
+    roots : (n, 4, 2) float
+    admissible : (n, 4) bool
+        Within the limits, the target in front of the frame and the axis within ``tol`` of it.
+    miss : (n, 4) float
+        Distance from each target to the axis at each root (metres; inf where there is no root).
+    """
+    roots = chain.pointing_roots(targets)
+    turn = 2 * np.pi
+    turns = np.where(full_turn, np.floor((roots - lo) / turn), np.round((roots - (lo + hi) / 2) / turn))
+    roots = roots - turn * turns
+    exists = np.isfinite(roots).all(axis=2)
+    admissible = exists & ((lo <= roots) & (roots <= hi)).all(axis=2)
+    miss = np.full(exists.shape, np.inf)
+    if admissible.any():
+        rows = np.nonzero(admissible)
+        e, _, along = chain.axis_residuals(roots[rows], targets[rows[0]])
+        miss[rows] = np.linalg.norm(e, axis=1)
+        admissible[rows] = (along > 0) & (miss[rows] <= tol)
+    return roots, admissible, miss
 
 
 def _solve_pointing(residuals, theta, lo, hi, tol, iterations: int = 40):

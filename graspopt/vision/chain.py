@@ -109,6 +109,66 @@ class SensorChain:
         return e, de.transpose(0, 2, 1), along
 
 
+    @property
+    def pan_tilt(self) -> bool:
+        """Whether the chain is a pan-tilt: two joints, the frame's ``+z`` axis perpendicular to the
+        second joint's axis and meeting it (to 1e-9 m), so that :meth:`pointing_roots` applies."""
+        if len(self.dofs) != 2:
+            return False
+        o, z = self.T_ref[:3, 3], self.T_ref[:3, 2]
+        w2, c2 = self.axes[1], self.points[1]
+        return bool(abs(z @ w2) < 1e-9 and abs(np.cross(z, w2) @ (c2 - o)) < 1e-9)
+
+    def pointing_roots(self, targets):
+        """Every joint pair ``(theta_1, theta_2)`` putting the frame's axis line through each target,
+        either way along it, in closed form (Paden-Kahan subproblems; :attr:`pan_tilt` chains only).
+
+        The axis is perpendicular to the second joint's axis and meets it at ``b``, so it sweeps the
+        plane through ``b`` normal to ``omega_2``. The first joint turns the target into that plane,
+
+        .. math::  \\omega_2 \\cdot \\big(R(\\omega_1, -r)(p - c_1) + c_1 - b\\big) = 0
+                   \\iff A \\cos r + B \\sin r = C,
+
+        two roots ``r`` (none when ``|C| > \\sqrt{A^2 + B^2}``); then the second joint turns ``z``
+        onto ``+-(p' - b)``, ``p'`` the turned target.
+
+        Parameters
+        ----------
+        targets : (n, 3) float
+            Points in the hand frame.
+
+        Returns
+        -------
+        (n, 4, 2) float
+            Joint values (the reference's plus the turns, not wrapped into any limits): the two
+            first-joint roots, each with the second joint pointing ``+z`` towards the turned target
+            and away from it; NaN where the first joint has no root.
+        """
+        targets = np.atleast_2d(np.asarray(targets, dtype=float))
+        (w1, w2), c1 = self.axes, self.points[0]
+        o_ref, z_ref = self.T_ref[:3, 3], self.T_ref[:3, 2]
+        b = o_ref + z_ref * (z_ref @ (self.points[1] - o_ref))
+        u = targets - c1
+        along_ring = np.outer(u @ w1, w1)
+        across = u - along_ring
+        w1_u = np.cross(w1, u)
+        A, B, C = across @ w2, -(w1_u @ w2), (b - c1 - along_ring) @ w2
+        rho = np.hypot(A, B)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            half = np.arccos(np.where(rho > np.abs(C), C / rho, np.nan))
+        rings = np.arctan2(B, A)[:, None] + np.array([1.0, -1.0]) * half[:, None]  # (n, 2)
+        cos, sin = np.cos(rings)[..., None], np.sin(rings)[..., None]
+        moved = (along_ring + c1)[:, None] + cos * across[:, None] - sin * w1_u[:, None]  # (n, 2, 3)
+        v = moved - b
+        v /= np.linalg.norm(v, axis=2, keepdims=True)
+        # The angle about omega_2 from z to +-v: atan2(omega_2 . (z x v), z . v), and pi past it.
+        bend = np.arctan2(np.cross(z_ref, v) @ w2, v @ z_ref)  # (n, 2)
+        roots = np.empty((len(targets), 2, 2, 2))
+        roots[..., 0] = rings[..., None]
+        roots[:, :, 0, 1], roots[:, :, 1, 1] = bend, bend + np.pi
+        return self.theta_ref + roots.reshape(len(targets), 4, 2)
+
+
 _CHAINS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 
 
