@@ -263,6 +263,28 @@ def test_cli_json_output(tmp_path):
     json.loads((tmp_path / "plan.json").read_text())
 
 
+@pytest.mark.parametrize("name", ["duck", "random/003"])
+def test_surface_points_are_trimesh_samples_and_follow_a_changed_mesh(name):
+    """The candidate stage's surface points (a per-mesh triangle table) are exactly trimesh's
+    ``sample_surface`` with the seed drawn from the same generator, in the hand frame, and its
+    normals the faces' reversed; after the mesh's vertices change the table follows them."""
+    from graspopt.planner.candidates import _surface_points
+
+    mesh = graspopt.load_object(name).copy()
+    pose = np.eye(4)
+    pose[:3, :3] = trimesh.transformations.rotation_matrix(0.7, [1.0, 2.0, 3.0])[:3, :3]
+    pose[:3, 3] = [0.01, -0.02, 0.03]
+    for _ in range(2):
+        for seed in range(5):
+            points, normals = _surface_points(mesh, pose, 700, np.random.default_rng(seed))
+            local, faces = trimesh.sample.sample_surface(
+                mesh, 700, seed=int(np.random.default_rng(seed).integers(2**31))
+            )
+            np.testing.assert_array_equal(points, local @ pose[:3, :3].T + pose[:3, 3])
+            np.testing.assert_array_equal(normals, -mesh.face_normals[faces] @ pose[:3, :3].T)
+        mesh.vertices = mesh.vertices * [1.5, 1.0, 0.5]
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("method", ["incircle", "socp"])
 def test_random_objects(hand, method):

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import itertools
 import math
+import weakref
 from collections import Counter
 from typing import NamedTuple
 
@@ -83,12 +84,40 @@ UNREACHABLE, REACHABLE, FRONT, FACING = -1, 0, 1, 2
 
 
 def _surface_points(mesh, pose, n_surface, rng):
-    """``n_surface`` random points of the mesh and their inward normals, both in the hand frame."""
-    import trimesh
+    """``n_surface`` random points of the mesh and their inward normals, both in the hand frame.
 
-    pts, faces = trimesh.sample.sample_surface(mesh, n_surface, seed=int(rng.integers(2**31)))
-    normals = -np.asarray(mesh.face_normals)[faces]
-    return _transform(pose, pts, normals)
+    The points are ``trimesh.sample.sample_surface(mesh, n_surface, seed=...)``'s, drawn the same
+    way from the same generator (a face by its share of the area, then a point uniform on it), on
+    a table of the mesh's triangles kept per mesh version (:func:`_triangle_table`): the planner
+    samples one mesh in many rounds, and trimesh rebuilds the table for each.
+    """
+    origins, edges, cumulative_area, inward = _triangle_table(mesh)
+    draw = np.random.default_rng(int(rng.integers(2**31))).random
+    faces = np.searchsorted(cumulative_area, draw(n_surface) * cumulative_area[-1])
+    # Two uniform lengths along the edges; a pair beyond the diagonal folds back into the triangle.
+    lengths = draw((n_surface, 2))
+    lengths[lengths[:, 0] + lengths[:, 1] > 1.0] -= 1.0
+    lengths = np.abs(lengths)
+    pts = edges[0][faces] * lengths[:, :1] + edges[1][faces] * lengths[:, 1:] + origins[faces]
+    return _transform(pose, pts, inward[faces])
+
+
+_TRIANGLE_TABLES: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+
+
+def _triangle_table(mesh):
+    """The mesh's triangles for :func:`_surface_points`, kept per mesh while its data is unchanged:
+    first vertices ``(F, 3)``, the two edges from them ``(2, F, 3)``, the cumulative face areas
+    ``(F,)`` and the inward face normals ``(F, 3)``."""
+    key = hash(mesh)
+    cached = _TRIANGLE_TABLES.get(mesh)
+    if cached is None or cached[0] != key:
+        vertices, faces = np.asarray(mesh.vertices), np.asarray(mesh.faces)
+        origins = vertices[faces[:, 0]]
+        edges = np.stack([vertices[faces[:, 1]] - origins, vertices[faces[:, 2]] - origins])
+        table = (origins, edges, np.cumsum(mesh.area_faces), -np.asarray(mesh.face_normals))
+        cached = _TRIANGLE_TABLES[mesh] = (key, table)
+    return cached[1]
 
 
 class Surface(NamedTuple):
