@@ -181,29 +181,33 @@ def _mark_rim(ws, hand, surface: Surface) -> Surface:
     return surface._replace(rim=rim)
 
 
-def _reach_some(ws, hand, surface: Surface, asked, faces_inward) -> Surface:
-    """``surface`` with the tiers, nearest samples and alignments of :func:`reach_tiers` filled in
+def _fingertip_targets(ws, hand, points, normals) -> np.ndarray:
+    """The fingertip centre ``r - rho_i a`` each finger ``i`` needs at each contact,
+    ``(n_fingers, n, 3) float`` (:func:`reach_tiers`)."""
+    return np.stack([points - hand.fingers[name].tip_radius * normals for name in ws.fingers])
+
+
+def _reach_some(ws, targets, surface: Surface, asked, faces_inward) -> None:
+    """Fill in, in place, ``surface``'s tiers, nearest samples and alignments of :func:`reach_tiers`
     for the (finger, contact) pairs ``asked (n_fingers, n) bool``, the others left as they are.
 
-    ``faces_inward (n_fingers, n)`` is each contact's ``normal . inward >= _FACING_COSINE`` for each
-    finger. A contact's reach by a finger is its own k-d query, so asking it for some contacts
-    at a time gives what :func:`reach_tiers` gives for all at once.
+    ``targets`` are the contacts' :func:`_fingertip_targets`, ``faces_inward (n_fingers, n)`` each
+    contact's ``normal . inward >= _FACING_COSINE`` for each finger. A contact's reach by a finger
+    is its own k-d query, so asking it for some contacts at a time gives what :func:`reach_tiers`
+    gives for all at once.
     """
     reach_tol = max(1.0 * ws.spacing, 0.002)
-    tiers, nearest, alignment = surface.tiers.copy(), surface.nearest.copy(), surface.alignment.copy()
-    for i, name in enumerate(ws.fingers):
+    for i in range(len(ws.fingers)):
         idx = np.flatnonzero(asked[i])
         if idx.size == 0:
             continue
-        targets = surface.points[idx] - hand.fingers[name].tip_radius * surface.normals[idx]
-        reached, nearest[i, idx] = ws.reach(i, targets, reach_tol)
+        reached, nearest = ws.reach(i, targets[i, idx], reach_tol)
+        surface.nearest[i, idx] = nearest
         hit = idx[reached]
-        alignment[i, hit] = np.einsum("ij,ij->i", ws.approach[i][nearest[i, hit]], surface.normals[hit])
-        front = hit[alignment[i, hit] >= _FRONT_COSINE]
-        tiers[i, hit] = REACHABLE
-        tiers[i, front] = FRONT
-        tiers[i, front[faces_inward[i, front]]] = FACING
-    return surface._replace(tiers=tiers, nearest=nearest, alignment=alignment)
+        alignment = np.einsum("ij,ij->i", ws.approach[i][nearest[reached]], surface.normals[hit])
+        surface.alignment[i, hit] = alignment
+        front = alignment >= _FRONT_COSINE
+        surface.tiers[i, hit] = REACHABLE + front + (front & faces_inward[i, hit])
 
 
 def _best_aligned(tiers, alignment, count: int) -> np.ndarray:
@@ -277,9 +281,11 @@ def _lit_surface(mesh, pose, ws, hand, n_surface, rng, placed) -> Surface:
     A round's contacts are asked first of the fingers they face inward for (only those can be in
     the facing tier), then the faced ones of every finger; a finger still short at the end is asked
     of every contact (its fallback picks among them all), and the fallback contacts of every finger.
-    The pairs never asked end unreachable, as the contacts neither faced nor in a fallback do.
+    The pairs never asked end unreachable, as the contacts neither faced nor in a fallback do. The
+    rim is marked once, at the end: the pairs asked after the rounds face no finger inward, so the
+    faced pairs are the rounds' that the laser lights.
     """
-    rounds, asked = [], []
+    rounds, targets, asked = [], [], []
     for _ in range(_SURFACE_ROUNDS):
         points, normals = _surface_points(mesh, pose, n_surface, rng)
         shape = (len(ws.fingers), len(points))
@@ -291,32 +297,33 @@ def _lit_surface(mesh, pose, ws, hand, n_surface, rng, placed) -> Surface:
             np.full(shape, -1.0),
             np.zeros(shape, dtype=bool),
         )
+        targets.append(_fingertip_targets(ws, hand, points, normals))
         inward = np.array([normals @ ws.inward[i] >= _FACING_COSINE for i in range(len(ws.fingers))])
-        surface = _reach_some(ws, hand, surface, inward, inward)
+        _reach_some(ws, targets[-1], surface, inward, inward)
         faced = (surface.tiers == FACING).any(axis=0)
-        surface = _reach_some(ws, hand, surface, faced & ~inward, inward)
-        surface = _screen_unlit(hand, placed, surface, faced)
-        rounds.append(_mark_rim(ws, hand, surface))  # the rim only of the faced contacts the laser lights
+        _reach_some(ws, targets[-1], surface, faced & ~inward, inward)
+        rounds.append(_screen_unlit(hand, placed, surface, faced))
         asked.append((inward, inward | faced))
         if _enough_rounds(rounds):
             break
     surface = Surface.concatenate(rounds)
+    targets = np.concatenate(targets, axis=1)
     inward, done = (np.concatenate(a, axis=1) for a in zip(*asked, strict=True))
     faced = (surface.tiers == FACING).any(axis=0)  # screened already
     short = _short_of_facing(surface.tiers)
     more = np.zeros_like(done)
     more[short] = ~done[short]
-    surface = _reach_some(ws, hand, surface, more, inward)
+    _reach_some(ws, targets, surface, more, inward)
     done |= more
     fallback = np.zeros(len(surface.points), dtype=bool)
     for i in np.flatnonzero(short):
         fallback[_best_aligned(surface.tiers[i], surface.alignment[i], _FALLBACK_SCREENED)] = True
     fallback &= ~faced
-    surface = _reach_some(ws, hand, surface, fallback & ~done, inward)
+    _reach_some(ws, targets, surface, fallback & ~done, inward)
     surface = _screen_unlit(hand, placed, surface, fallback)
     tiers = surface.tiers.copy()
     tiers[:, ~(faced | fallback)] = UNREACHABLE
-    return surface._replace(tiers=tiers)
+    return _mark_rim(ws, hand, surface._replace(tiers=tiers))
 
 
 class Triples(NamedTuple):
