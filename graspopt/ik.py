@@ -20,13 +20,14 @@ sensor aiming backs the fingertips off the object.
 from __future__ import annotations
 
 import math
+import threading
 import weakref
 from typing import NamedTuple
 
 import numpy as np
 
 from ._validate import as_count, as_hand, as_real, as_vector, unit_rows
-from .errors import GraspError
+from .errors import GraspError, SolverError
 from .workspace import fingertip_samples, sample_configurations
 
 __all__ = [
@@ -246,31 +247,65 @@ def move_tip(hand, q, finger: str, goal, tol: float = 1e-3, iterations: int = 15
     GraspError
         For a finger that is not a grasping finger, a bad ``q`` or ``goal``.
     """
+    import pinocchio as pin
+    from scipy.linalg import lapack
+
     if finger not in hand.fingers:
         raise GraspError(f"finger must be a grasping finger, one of {hand.grasping_fingers}; got {finger!r}")
-    dofs = np.asarray(hand.finger_dofs(finger))
-    frame = hand.fingers[finger].tip_frame
-    lo, hi = np.asarray(hand.lower)[dofs], np.asarray(hand.upper)[dofs]
     q = hand.check_q(q)  # a copy
     goal = as_vector(goal, "goal", 3)
+    model, data = hand.model, _kinematics_data(hand)
+    dofs, frame_id, lo, hi = _finger_chain(hand, finger)
+    lwa = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+    # Pinocchio and LAPACK called directly: the hand's queries and np.linalg.solve cost ten times
+    # the kinematics and the 3x3 solve themselves (the same values, bit for bit).
     previous, at_limit = np.inf, False
     for _ in range(iterations):
-        error = goal - hand.frame_pose(q, frame)[:3, 3]
+        pin.computeJointJacobians(model, data, q)
+        error = goal - pin.updateFramePlacement(model, data, frame_id).translation
         squared = error @ error
         if squared <= tol**2:
             return q
         if at_limit and squared > (_STALLED * previous) ** 2:
             return None
         previous = np.sqrt(squared)
-        J = hand.frame_jacobian(q, frame)[:3, dofs]
-        step = J.T @ np.linalg.solve(J @ J.T + (1e-6 + squared) * _EYE3, error)
-        moved = q[dofs] + step
+        J = pin.getFrameJacobian(model, data, frame_id, lwa)[:3, dofs]
+        _, _, x, info = lapack.dgesv(J @ J.T + (1e-6 + squared) * _EYE3, error)
+        if info:  # the damping keeps the matrix positive definite: only a non-finite J gets here
+            raise SolverError(f"move_tip: singular damped system for finger {finger!r} at q = {q.tolist()}")
+        moved = q[dofs] + J.T @ x
         clipped = np.minimum(np.maximum(moved, lo), hi)  # np.clip's values, without its overhead
         q[dofs] = clipped
         at_limit = bool((clipped != moved).any())
-    error = goal - hand.frame_pose(q, frame)[:3, 3]
+    pin.forwardKinematics(model, data, q)
+    error = goal - pin.updateFramePlacement(model, data, frame_id).translation
     return q if error @ error <= tol**2 else None
 
+
+def _kinematics_data(hand):
+    """This thread's Pinocchio data for ``hand``'s model (made once per hand and thread)."""
+    local = _KINEMATICS.get(hand)
+    if local is None:
+        local = _KINEMATICS[hand] = threading.local()
+    if not hasattr(local, "data"):
+        local.data = hand.model.createData()
+    return local.data
+
+
+def _finger_chain(hand, finger: str):
+    """A grasping finger's v-indices ``(k,) int``, tip frame id and joint limits ``(k,)`` each, cached."""
+    chains = _CHAINS.get(hand)
+    if chains is None:
+        chains = _CHAINS[hand] = {}
+    if finger not in chains:
+        dofs = np.asarray(hand.finger_dofs(finger))
+        frame_id = hand.model.getFrameId(hand.fingers[finger].tip_frame)
+        chains[finger] = (dofs, frame_id, np.asarray(hand.lower)[dofs], np.asarray(hand.upper)[dofs])
+    return chains[finger]
+
+
+_KINEMATICS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+_CHAINS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 
 # The damping term's identity, made once (read only).
 _EYE3 = np.eye(3)
