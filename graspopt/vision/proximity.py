@@ -25,19 +25,22 @@ _BLOCK_ENTRIES = 1 << 18
 
 
 class _Triangles:
-    """A mesh's corners and edges ``(m, 3)``, and the centroids and radii ``(m,)`` of its triangles'
-    bounding spheres."""
+    """A mesh's triangles for closest-point queries: per face ``(m, 12)`` its corner ``a``, edges
+    ``e_1, e_2`` and their products ``e_1 . e_1, e_1 . e_2, e_2 . e_2`` (one gather per query), and the
+    centroids and radii ``(m,)`` of their bounding spheres."""
 
     def __init__(self, mesh):
         triangles = np.asarray(mesh.triangles, dtype=float)
-        self.a = triangles[:, 0]
-        self.e1 = triangles[:, 1] - self.a
-        self.e2 = triangles[:, 2] - self.a
+        a = triangles[:, 0]
+        e1 = triangles[:, 1] - a
+        e2 = triangles[:, 2] - a
         self.centroid = triangles.mean(axis=1)
         self.radius = np.linalg.norm(triangles - self.centroid[:, None], axis=2).max(axis=1)
         self.cc = np.einsum("ij,ij->i", self.centroid, self.centroid)
-        area2 = np.linalg.norm(np.cross(self.e1, self.e2), axis=1)  # twice the area
-        self.flat = area2 <= 1e-12 * np.maximum(np.einsum("ij,ij->i", self.e1, self.e1), 1e-300)
+        e11, e12, e22 = (np.einsum("ij,ij->i", u, v) for u, v in ((e1, e1), (e1, e2), (e2, e2)))
+        self.table = np.column_stack([a, e1, e2, e11, e12, e22])
+        area2 = np.linalg.norm(np.cross(e1, e2), axis=1)  # twice the area
+        self.flat = area2 <= 1e-12 * np.maximum(e11, 1e-300)
 
     def candidates(self, points):
         """Pairs ``(point, face)`` of indices ``(k,)`` each: the faces that may hold each point's
@@ -50,25 +53,22 @@ class _Triangles:
 
     def closest_on(self, points, faces):
         """The closest point of each face ``(k,)`` to each point ``(k, 3)`` (pairs), ``(k, 3)``."""
-        a, e1, e2 = self.a[faces], self.e1[faces], self.e2[faces]
+        rows = self.table[faces]
+        a, e1, e2 = rows[:, 0:3], rows[:, 3:6], rows[:, 6:9]
         ap = points - a
-
-        def dot(u, v):
-            return np.einsum("ij,ij->i", u, v)
-
-        d1, d2 = dot(e1, ap), dot(e2, ap)
-        d3, d4 = d1 - dot(e1, e1), d2 - dot(e2, e1)  # e1 . (p - b), e2 . (p - b)
-        d5, d6 = d1 - dot(e1, e2), d2 - dot(e2, e2)  # e1 . (p - c), e2 . (p - c)
+        d1, d2 = np.einsum("ij,ij->i", e1, ap), np.einsum("ij,ij->i", e2, ap)
+        d3, d4 = d1 - rows[:, 9], d2 - rows[:, 10]  # e1 . (p - b), e2 . (p - b)
+        d5, d6 = d1 - rows[:, 10], d2 - rows[:, 11]  # e1 . (p - c), e2 . (p - c)
         va, vb, vc = d3 * d6 - d5 * d4, d5 * d2 - d1 * d6, d1 * d4 - d3 * d2
         with np.errstate(divide="ignore", invalid="ignore"):
             on_ab = d1 / (d1 - d3)
             on_ac = d2 / (d2 - d6)
             on_bc = (d4 - d3) / ((d4 - d3) + (d5 - d6))
             total = va + vb + vc
-            inside_s, inside_t = vb / total, vc / total
+            s, t = vb / total, vc / total  # inside the face
         # Ericson's regions in his order (the first that holds wins), with their (s, t): corners a,
         # b, edge ab, corner c, edge ac, edge bc; else the face itself. Applied last region first,
-        # as np.select does, at a third of its cost on the few candidates a query has.
+        # in place (np.select's values at a fraction of its cost on the few candidates a query has).
         regions = [
             ((d1 <= 0) & (d2 <= 0), 0.0, 0.0),
             ((d3 >= 0) & (d4 <= d3), 1.0, 0.0),
@@ -77,9 +77,9 @@ class _Triangles:
             ((vb <= 0) & (d2 >= 0) & (d6 <= 0), 0.0, on_ac),
             ((va <= 0) & (d4 - d3 >= 0) & (d5 - d6 >= 0), 1.0 - on_bc, on_bc),
         ]
-        s, t = inside_s, inside_t
         for region, s_in, t_in in reversed(regions):
-            s, t = np.where(region, s_in, s), np.where(region, t_in, t)
+            np.copyto(s, s_in, where=region)
+            np.copyto(t, t_in, where=region)
         closest = a + s[:, None] * e1 + t[:, None] * e2
         # A triangle without area (a segment or a point) breaks the regions' tests: the closest
         # point of its three edges instead.
@@ -141,8 +141,10 @@ def closest_points(mesh, points):
     for start in range(0, len(points), block):
         chunk = points[start : start + block]
         rows, faces = triangles.candidates(chunk)
-        on = triangles.closest_on(chunk[rows], faces)
-        gap = np.linalg.norm(chunk[rows] - on, axis=1)
+        paired = chunk[rows]
+        on = triangles.closest_on(paired, faces)
+        offset = paired - on
+        gap = np.sqrt((offset * offset).sum(axis=1))  # np.linalg.norm's sums, without its checks
         # Each point's nearest candidate: sorted by point, then by distance, the first of each point.
         order = np.lexsort((gap, rows))
         sorted_rows = rows[order]
