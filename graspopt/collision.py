@@ -211,7 +211,9 @@ def sensing_clashes(hand, q, sensor: str, other_sensors: bool = True) -> list[st
 
     A sensing finger rides its ring around the palm and bends over the grasp, among the grasping
     fingers and the other sensing finger; where it aims or parks, none of its links may be inside
-    theirs (coal, each pair whose bounding spheres meet).
+    theirs (coal, each pair whose bounding spheres meet). The other fingers' placed geometries are
+    kept for the last few postures of theirs: the aiming and the parking move one sensing finger
+    about a fixed grasp.
     """
     import coal
     import pinocchio as pin
@@ -219,63 +221,117 @@ def sensing_clashes(hand, q, sensor: str, other_sensors: bool = True) -> list[st
     clearance = _CLEARANCES.get(hand)
     if clearance is None:
         clearance = _CLEARANCES[hand] = _Clearance(hand)
-    pairs = clearance.pairs.get((sensor, bool(other_sensors)))
-    if pairs is None:
+    side = clearance.sides.get((sensor, bool(other_sensors)))
+    if side is None:
         from .errors import GraspError
 
         raise GraspError(f"unknown sensing finger {sensor!r}; valid: {sorted(hand.sensors)}")
-    if not len(pairs):
+    if not len(side.own_pair):
         return []
+    q = np.asarray(q, dtype=float)
     geoms, (kinematics, data) = clearance.geometries, clearance.workspace()
-    pin.updateGeometryPlacements(
-        hand.model, kinematics, hand.collision_model, data, np.asarray(q, dtype=float)
-    )
-    # Bounding spheres of the geometries the pairs involve, then coal on the pairs whose spheres meet.
-    involved = clearance.involved[sensor, bool(other_sensors)]
-    placements = {i: data.oMg[int(i)] for i in involved}
-    centres = np.zeros((len(geoms), 3))
-    for i, M in placements.items():
-        centres[i] = M.rotation @ clearance.centres[i] + M.translation
-    a, b = pairs[:, 0], pairs[:, 1]
-    near = np.linalg.norm(centres[a] - centres[b], axis=1) <= clearance.radii[a] + clearance.radii[b]
+    pin.updateGeometryPlacements(hand.model, kinematics, hand.collision_model, data, q)
+    own = clearance.posed(data, side.own)
+    key = q[side.other_q].tobytes()
+    other = side.posed_others.get(key)
+    if other is None:
+        other = clearance.posed(data, side.other)
+        if len(side.posed_others) >= _POSED_OTHERS:
+            side.posed_others.pop(next(iter(side.posed_others)))
+        side.posed_others[key] = other
+    # Bounding spheres of the pairs' geometries, then coal on the pairs whose spheres meet.
+    gap = own.centres[side.own_pair] - other.centres[side.other_pair]
+    near = np.sqrt((gap * gap).sum(axis=1)) <= side.radius_sums
     hits = []
     request = coal.CollisionRequest()
-    for i, j in pairs[near]:
-        Mi, Mj = placements[i], placements[j]
+    for k in np.flatnonzero(near):
+        a, b = side.own_pair[k], side.other_pair[k]
         if coal.collide(
-            geoms[i].geometry,
-            coal.Transform3s(Mi.rotation, Mi.translation),
-            geoms[j].geometry,
-            coal.Transform3s(Mj.rotation, Mj.translation),
+            geoms[side.own[a]].geometry,
+            own.transform(a),
+            geoms[side.other[b]].geometry,
+            other.transform(b),
             request,
             coal.CollisionResult(),
         ):
-            hits.append(f"{geoms[i].name}/{geoms[j].name}")
+            hits.append(f"{geoms[side.own[a]].name}/{geoms[side.other[b]].name}")
     return hits
 
 
+class _Posed:
+    """Placed geometries: their placements ``(g, 4, 4)``, bounding-sphere centres ``(g, 3)`` and
+    coal transforms (made when a pair first needs one)."""
+
+    def __init__(self, placements, local_centres):
+        self.placements = placements
+        self.centres = (placements[:, :3, :3] @ local_centres[:, :, None])[:, :, 0] + placements[:, :3, 3]
+        self._transforms = [None] * len(placements)
+
+    def transform(self, k: int):
+        if self._transforms[k] is None:
+            import coal
+
+            M = self.placements[k]
+            self._transforms[k] = coal.Transform3s(M[:3, :3], M[:3, 3])
+        return self._transforms[k]
+
+
+# Postures of the other fingers whose placed geometries are kept per sensing finger and option.
+_POSED_OTHERS = 32
+
+
+class _ClearanceSide:
+    """One sensing finger against the others (with or without the other sensing fingers): its own
+    and the others' geometry indices ``(g,)``, each pair's positions in the two ``(p,)`` and the sum
+    of their bounding radii ``(p,)``, the q-indices that move the others' geometries, and the
+    others' placements (:class:`_Posed`) per posture of those joints."""
+
+    def __init__(self, hand, pairs, radii):
+        self.own, own_pair = np.unique(pairs[:, 0], return_inverse=True)
+        self.other, other_pair = np.unique(pairs[:, 1], return_inverse=True)
+        self.own_pair, self.other_pair = own_pair.reshape(-1), other_pair.reshape(-1)
+        self.radius_sums = radii[pairs[:, 0]] + radii[pairs[:, 1]]
+        model, geoms = hand.model, hand.collision_model.geometryObjects if len(pairs) else []
+        joints = set()
+        for i in self.other:
+            joint = int(geoms[int(i)].parentJoint)
+            while joint > 0:
+                joints.add(joint)
+                joint = int(model.parents[joint])
+        self.other_q = np.array(
+            sorted(k for j in joints for k in range(model.idx_qs[j], model.idx_qs[j] + model.nqs[j])),
+            dtype=int,
+        )
+        self.posed_others: dict = {}
+
+
 class _Clearance:
-    """Per hand: each sensing finger's (own geometry, other finger's geometry) index pairs, with and
-    without the other sensing fingers, and every geometry's bounding sphere (centre in its own
-    frame, radius)."""
+    """Per hand: each sensing finger's (own geometry, other finger's geometry) pairs, with and
+    without the other sensing fingers (:class:`_ClearanceSide`), and every geometry's bounding
+    sphere (centre in its own frame, radius)."""
 
     def __init__(self, hand):
         geoms = [] if hand.collision_model is None else list(hand.collision_model.geometryObjects)
         self.hand_ref, self.geometries, self._local = weakref.ref(hand), geoms, threading.local()
+        self.centres, self.radii = np.zeros((len(geoms), 3)), np.zeros(len(geoms))
+        for k, g in enumerate(geoms):
+            g.geometry.computeLocalAABB()
+            self.centres[k] = g.geometry.aabb_center
+            self.radii[k] = g.geometry.aabb_radius
         owners = {name: carried_geometries(hand, geoms, spec) for name, spec in hand.fingers.items()}
         owners |= {name: carried_geometries(hand, geoms, spec) for name, spec in hand.sensors.items()}
-        self.pairs, self.involved = {}, {}
+        self.sides = {}
         for name in hand.sensors:
             for sensors in (True, False):
                 others = [g for o, g in owners.items() if o != name and (sensors or o in hand.fingers)]
                 pairs = [(i, j) for i in sorted(owners[name]) for j in sorted(set().union(*others))]
-                self.pairs[name, sensors] = np.array(pairs, dtype=int).reshape(-1, 2)
-                self.involved[name, sensors] = np.unique(self.pairs[name, sensors])
-        self.centres, self.radii = [], np.zeros(len(geoms))
-        for k, g in enumerate(geoms):
-            g.geometry.computeLocalAABB()
-            self.centres.append(np.array(g.geometry.aabb_center))
-            self.radii[k] = g.geometry.aabb_radius
+                pairs = np.array(pairs, dtype=int).reshape(-1, 2)
+                self.sides[name, sensors] = _ClearanceSide(hand, pairs, self.radii)
+
+    def posed(self, data, indices) -> _Posed:
+        """Geometries ``indices`` ``(g,)`` as placed by ``data`` (Pinocchio geometry data)."""
+        placements = np.array([data.oMg[int(i)].homogeneous for i in indices])
+        return _Posed(placements, self.centres[indices])
 
     def workspace(self):
         """This thread's Pinocchio data and geometry data for the hand (made once per thread)."""
