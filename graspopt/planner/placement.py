@@ -15,6 +15,7 @@ its finger is known to fail without being evaluated.
 from __future__ import annotations
 
 import itertools
+import weakref
 
 import numpy as np
 
@@ -143,7 +144,7 @@ class HandPlacement:
         q = clear_sensors(self.hand, q, checker)
         if q is None:
             return None, Rejection("sensors_blocked")
-        hits = checker.colliding_links(q, only=checker.other_geometries)
+        hits = _links_in_object(checker, q, checker.other_geometries)
         if hits:
             return None, Rejection("link_collision", hits[0])
         return q, None
@@ -184,7 +185,47 @@ class HandPlacement:
 def _sensor_blocked(hand, q, checker: CollisionChecker, name: str, geometries) -> bool:
     """Whether sensing finger ``name`` (its ``geometries``) is in the object or a grasping finger at ``q``
     (not checked against the other sensing finger: :func:`graspopt.vision.aiming.aimings`)."""
-    return bool(checker.colliding_links(q, only=geometries) or sensing_clashes(hand, q, name, False))
+    return bool(_links_in_object(checker, q, geometries) or sensing_clashes(hand, q, name, False))
+
+
+def _links_in_object(checker: CollisionChecker, q, geometries) -> tuple[str, ...]:
+    """``checker.colliding_links(q, only=geometries)``, kept per checker, geometry set and values of the
+    joints that move those geometries: a placement's palm and parked sensing fingers are the same for
+    nearly all of its candidates, whatever the grasping fingers do."""
+    per_checker = _OBJECT_HITS.get(checker)
+    if per_checker is None:
+        per_checker = _OBJECT_HITS[checker] = {}
+    key = frozenset(geometries)
+    entry = per_checker.get(key)
+    if entry is None:
+        entry = per_checker[key] = (_moving_q(checker.hand, checker.geom_model, key), {})
+    moving, verdicts = entry
+    values = q[moving].tobytes()
+    hits = verdicts.get(values)
+    if hits is None:
+        if len(verdicts) >= _MAX_OBJECT_HITS:
+            verdicts.clear()
+        hits = verdicts[values] = tuple(checker.colliding_links(q, only=geometries))
+    return hits
+
+
+def _moving_q(hand, geom_model, geometries) -> np.ndarray:
+    """The q-indices ``(k,) int`` of the joints that move any of ``geometries`` (their supports)."""
+    model, joints = hand.model, set()
+    for i in geometries:
+        joint = int(geom_model.geometryObjects[i].parentJoint)
+        while joint > 0:
+            joints.add(joint)
+            joint = int(model.parents[joint])
+    return np.array(
+        sorted(k for j in joints for k in range(model.idx_qs[j], model.idx_qs[j] + model.nqs[j])), dtype=int
+    )
+
+
+_OBJECT_HITS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+# Verdicts kept per checker and geometry set before they start afresh (a placement parks its sensing
+# fingers in a few postures; the grid search of clear_sensors tries up to 81 per finger).
+_MAX_OBJECT_HITS = 1024
 
 
 def clear_sensors(hand, q, checker: CollisionChecker):
@@ -200,10 +241,10 @@ def clear_sensors(hand, q, checker: CollisionChecker):
             continue
         dofs = hand.finger_dofs(name)
         grids = [np.linspace(hand.lower[d], hand.upper[d], _SENSOR_GRID) for d in dofs]
-        current = q[dofs].copy()
-        # Poses nearest the current one first, so a sensor moves as little as it must.
-        poses = sorted(itertools.product(*grids), key=lambda p: float(np.abs(np.subtract(p, current)).sum()))
-        for pose in poses:
+        poses = np.array(list(itertools.product(*grids)))
+        # Poses nearest the current one first (stable: ties in the grid's order), so a sensor moves
+        # as little as it must.
+        for pose in poses[np.argsort(np.abs(poses - q[dofs]).sum(axis=1), kind="stable")]:
             q[dofs] = pose
             if not _sensor_blocked(hand, q, checker, name, geometries):
                 break
