@@ -195,13 +195,43 @@ def tip_penetration(mesh, pose, tips, radii) -> np.ndarray:
     Returns
     -------
     (k,) float
-        ``max(0, d + rho)`` with ``d`` trimesh's signed distance of the centre (positive inside).
+        ``max(0, d + rho)`` with ``d`` the signed distance of the centre (positive inside,
+        :func:`_signed_distance`).
     """
-    import trimesh
-
     local = (np.asarray(tips) - pose[:3, 3]) @ pose[:3, :3]
-    signed = trimesh.proximity.signed_distance(mesh, local)  # positive inside
-    return np.maximum(0.0, signed + np.asarray(radii))
+    return np.maximum(0.0, _signed_distance(mesh, local) + np.asarray(radii))
+
+
+def _signed_distance(mesh, points) -> np.ndarray:
+    """The distance ``(n,) float`` of each of ``points`` ``(n, 3)`` from ``mesh``'s surface, positive
+    inside: ``trimesh.proximity.signed_distance``'s signs on the exact closest points.
+
+    trimesh's closest points (an r-tree's candidate triangles, with a Python loop per point) cost
+    three times :func:`graspopt.vision.proximity.closest_points` and can miss the closest triangle
+    (by up to 1.3 micrometres, points 6 mm about a torus of 576 faces). As trimesh, the sign is the
+    closest triangle's normal's where the point projects onto that triangle, else the ray test of
+    ``mesh.contains``.
+    """
+    from trimesh import tol
+    from trimesh.triangles import points_to_barycentric
+
+    from .vision.proximity import closest_points
+
+    points = np.asarray(points, dtype=np.float64)
+    closest, distance, face = closest_points(mesh, points)
+    off = np.flatnonzero(distance > tol.merge)
+    if not len(off):
+        return distance
+    normals = np.asarray(mesh.face_normals)[face[off]]
+    height = np.einsum("ij,ij->i", points[off] - closest[off], normals)
+    projection = points[off] - normals * height[:, None]
+    barycentric = points_to_barycentric(np.asarray(mesh.triangles)[face[off]], projection)
+    on_face = ~((barycentric < -tol.merge) | (barycentric > 1 + tol.merge)).any(axis=1)
+    facing = np.einsum("ij,ij->i", normals[on_face], points[off[on_face]] - projection[on_face])
+    distance[off[on_face]] *= -np.sign(facing)
+    inside = mesh.ray.contains_points(points[off[~on_face]])
+    distance[off[~on_face]] *= inside.astype(int) * 2 - 1.0
+    return distance
 
 
 def sensing_clashes(hand, q, sensor: str, other_sensors: bool = True) -> list[str]:

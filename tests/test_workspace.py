@@ -66,6 +66,36 @@ def test_tip_penetration_of_spheres_against_a_box():
     np.testing.assert_allclose(tip_penetration(box, pose, tips, [0.002, 0.002]), [0.005, 0.001], atol=1e-9)
 
 
+def test_tip_penetration_of_points_about_a_torus_against_brute_force():
+    """Depth of zero-radius tips (inside: their distance) and of 50 mm tips (50 mm less the signed
+    distance) about a torus, against every triangle's closest point and the winding number."""
+    mesh = trimesh.creation.torus(0.04, 0.012, major_sections=24, minor_sections=12)
+    rng = np.random.default_rng(3)
+    faces = rng.integers(len(mesh.faces), size=200)
+    points = mesh.triangles_center[faces] + rng.normal(size=(200, 3)) * 0.006
+    triangles = np.repeat(mesh.triangles[None], len(points), axis=0).reshape(-1, 3, 3)
+    on = trimesh.triangles.closest_point(triangles, np.repeat(points, len(mesh.faces), axis=0))
+    distance = np.linalg.norm(on.reshape(len(points), -1, 3) - points[:, None], axis=2).min(axis=1)
+    corners = mesh.triangles[None] - points[:, None, None]  # (n, m, 3, 3)
+    a, b, c = corners[..., 0, :], corners[..., 1, :], corners[..., 2, :]
+    la, lb, lc = (np.linalg.norm(x, axis=-1) for x in (a, b, c))
+    dot = lambda u, v: np.einsum("nmi,nmi->nm", u, v)  # noqa: E731
+    denominator = la * lb * lc + dot(a, b) * lc + dot(b, c) * la + dot(c, a) * lb
+    solid = 2 * np.arctan2(dot(a, np.cross(b, c)), denominator)  # each triangle's solid angle
+    inside = solid.sum(axis=1) / (4 * np.pi) > 0.5
+    assert 50 < inside.sum() < 150
+    pose = np.eye(4)
+    pose[:3, 3] = (0.01, -0.02, 0.1)  # the object placed: tips in the hand frame
+    tips = points + pose[:3, 3]
+    np.testing.assert_allclose(
+        tip_penetration(mesh, pose, tips, np.zeros(len(points))), np.where(inside, distance, 0.0), atol=1e-12
+    )
+    signed = np.where(inside, distance, -distance)
+    np.testing.assert_allclose(
+        tip_penetration(mesh, pose, tips, np.full(len(points), 0.05)), 0.05 + signed, atol=1e-12
+    )
+
+
 def test_the_fingertip_geometry_is_exempt_and_a_link_inside_the_object_collides(hand):
     geometries = list(hand.collision_model.geometryObjects)
     exempt = fingertip_geometries(hand, geometries, hand.grasping_fingers)
