@@ -575,41 +575,46 @@ def back_off_fingers(hand, q, mesh, standoff: float = 0.02) -> np.ndarray:
     fingers = hand.grasping_fingers
     keys = [(name, float(standoff), q[hand.finger_dofs(name)].tobytes()) for name in fingers]
     out = q.copy()
-    if all(key in cache for key in keys):
-        for name, key in zip(fingers, keys, strict=True):
+    todo = []  # the fingers not backed off from these joint values before
+    for i, (name, key) in enumerate(zip(fingers, keys, strict=True)):
+        if key in cache:
             out[hand.finger_dofs(name)] = cache[key]
+        else:
+            todo.append(i)
+    if not todo:
         return out
-    tips = hand.fingertip_positions(q)
-    radii = np.array([hand.fingers[f].tip_radius for f in fingers])
+    tips = hand.fingertip_positions(q)[todo]
+    radii = np.array([hand.fingers[fingers[i]].tip_radius for i in todo])
     closest, dist, _ = closest_points(mesh, tips)
-    pending = dist < radii + 1e-3
-    outward = tips - closest
-    outward /= np.maximum(np.linalg.norm(outward, axis=1, keepdims=True), 1e-12)
-    down = outward - np.array([0.0, 0.0, 1.0])
-    down /= np.maximum(np.linalg.norm(down, axis=1, keepdims=True), 1e-12)
-    palm_down = np.broadcast_to([0.0, 0.0, -1.0], outward.shape)
-    sideways = np.cross([0.0, 0.0, 1.0], outward)
-    sideways /= np.maximum(np.linalg.norm(sideways, axis=1, keepdims=True), 1e-12)
-    slanted = [
-        (down + side) / np.maximum(np.linalg.norm(down + side, axis=1, keepdims=True), 1e-12)
-        for side in (sideways, -sideways)
-    ]
-    touching = np.flatnonzero(pending)
-    directions = np.stack([down, palm_down, outward, *slanted] * 2, axis=1)[touching]  # (t, 10, 3)
-    steps = np.repeat([standoff, standoff / 2], 5)
-    goals = tips[touching, None] + steps[:, None] * directions
-    # The tip must leave the surface, not slide along it (nor into the object): one query for every
-    # candidate goal of every touching finger, then per finger the first clear one it reaches.
-    clearances = closest_points(mesh, goals.reshape(-1, 3))[1].reshape(goals.shape[:2])
-    for i, finger_goals, clearance in zip(touching, goals, clearances, strict=True):
-        name = fingers[i]
-        for goal, step, gap in zip(finger_goals, steps, clearance, strict=True):
-            if gap < radii[i] + 0.4 * step:
-                continue
-            q_try = move_tip(hand, q, name, goal)
-            if q_try is not None:
-                out[hand.finger_dofs(name)] = q_try[hand.finger_dofs(name)]
-                break
+    touching = np.flatnonzero(dist < radii + 1e-3)
+    if len(touching):
+        tips, closest, radii = tips[touching], closest[touching], radii[touching]
+        outward = tips - closest
+        outward /= np.maximum(np.linalg.norm(outward, axis=1, keepdims=True), 1e-12)
+        down = outward - np.array([0.0, 0.0, 1.0])
+        down /= np.maximum(np.linalg.norm(down, axis=1, keepdims=True), 1e-12)
+        palm_down = np.broadcast_to([0.0, 0.0, -1.0], outward.shape)
+        sideways = np.cross([0.0, 0.0, 1.0], outward)
+        sideways /= np.maximum(np.linalg.norm(sideways, axis=1, keepdims=True), 1e-12)
+        slanted = [
+            (down + side) / np.maximum(np.linalg.norm(down + side, axis=1, keepdims=True), 1e-12)
+            for side in (sideways, -sideways)
+        ]
+        directions = np.stack([down, palm_down, outward, *slanted] * 2, axis=1)  # (t, 10, 3)
+        steps = np.repeat([standoff, standoff / 2], 5)
+        goals = tips[:, None] + steps[:, None] * directions
+        # The tip must leave the surface, not slide along it (nor into the object): one query for
+        # every candidate goal of every touching finger, then per finger the first clear one it reaches.
+        clearances = closest_points(mesh, goals.reshape(-1, 3))[1].reshape(goals.shape[:2])
+        for t, radius, finger_goals, clearance in zip(touching, radii, goals, clearances, strict=True):
+            name = fingers[todo[t]]
+            for goal, step, gap in zip(finger_goals, steps, clearance, strict=True):
+                if gap < radius + 0.4 * step:
+                    continue
+                q_try = move_tip(hand, q, name, goal)
+                if q_try is not None:
+                    out[hand.finger_dofs(name)] = q_try[hand.finger_dofs(name)]
+                    break
     if len(cache) >= _MAX_BACKED_OFF:  # started afresh: a verdict depends on its key alone
         cache.clear()
     for name, key in zip(fingers, keys, strict=True):
