@@ -229,8 +229,9 @@ def _signed_distance(mesh, points) -> np.ndarray:
     on_face = ~((barycentric < -tol.merge) | (barycentric > 1 + tol.merge)).any(axis=1)
     facing = np.einsum("ij,ij->i", normals[on_face], points[off[on_face]] - projection[on_face])
     distance[off[on_face]] *= -np.sign(facing)
-    inside = mesh.ray.contains_points(points[off[~on_face]])
-    distance[off[~on_face]] *= inside.astype(int) * 2 - 1.0
+    if not on_face.all():
+        inside = mesh.ray.contains_points(points[off[~on_face]])
+        distance[off[~on_face]] *= inside.astype(int) * 2 - 1.0
     return distance
 
 
