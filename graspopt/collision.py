@@ -195,8 +195,8 @@ def tip_penetration(mesh, pose, tips, radii) -> np.ndarray:
     Returns
     -------
     (k,) float
-        ``max(0, d + rho)`` with ``d`` the signed distance of the centre (positive inside,
-        :func:`_signed_distance`).
+        ``max(0, d + rho)`` with ``d`` the signed distance of the centre (positive inside; trimesh's
+        signs, on the closest points of :func:`graspopt.vision.proximity.closest_points`).
     """
     local = (np.asarray(tips) - pose[:3, 3]) @ pose[:3, :3]
     return np.maximum(0.0, _signed_distance(mesh, local) + np.asarray(radii))

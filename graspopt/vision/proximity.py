@@ -1,9 +1,10 @@
-"""Closest points on a mesh's surface, for the few points at a time that aiming asks about.
+"""Closest points on a mesh's surface, for the few points at a time that aiming and the fingertips'
+penetration (:func:`graspopt.collision.tip_penetration`) ask about.
 
 trimesh's ``mesh.nearest.on_surface`` pays about 1.5 ms a call for an r-tree query and its Python
 set-up, whatever the number of points (and its candidate search can miss the closest triangle by a
-few micrometres); the sensing fingers' aiming asks about one to ten points at a time, hundreds of
-times a plan. Here each point is first bounded against every triangle at once, through the sphere
+few micrometres); the sensing fingers' aiming asks about one to thirty points at a time, hundreds
+of times a plan. Here each point is first bounded against every triangle at once, through the sphere
 about the triangle's centroid ``g`` holding its corners (radius ``r``): the closest distance ``d``
 to the triangle satisfies ``|p - g| - r <= d <= |p - g|``, so only the triangles whose lower bound
 is within the smallest upper bound can hold the closest point. On those, with corners ``a, b, c``
