@@ -268,7 +268,7 @@ def sensing_clashes(hand, q, sensor: str, other_sensors: bool = True) -> list[st
     if other is None:
         other = clearance.posed(data, side.other)
         if len(side.posed_others) >= _POSED_OTHERS:
-            side.posed_others.pop(next(iter(side.posed_others)), None)  # another thread's may be gone
+            side.posed_others.pop(next(iter(side.posed_others)), None)  # another thread may have dropped it
         side.posed_others[key] = other
     # Bounding spheres of the pairs' geometries, then coal on the pairs whose spheres meet.
     gap = own.centres[side.own_pair] - other.centres[side.other_pair]
