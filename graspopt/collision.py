@@ -299,6 +299,7 @@ class _Posed:
         self._transforms = [None] * len(placements)
 
     def transform(self, k: int):
+        """Geometry ``k``'s placement as a ``coal.Transform3s``."""
         if self._transforms[k] is None:
             import coal
 
