@@ -17,6 +17,8 @@ import weakref
 
 import numpy as np
 
+from .proximity import closest_points
+
 __all__ = [
     "TIP_CLEARANCE",
     "TIP_PENETRATION_TOL",
@@ -196,7 +198,7 @@ def tip_penetration(mesh, pose, tips, radii) -> np.ndarray:
     -------
     (k,) float
         ``max(0, d + rho)`` with ``d`` the signed distance of the centre (positive inside; trimesh's
-        signs, on the closest points of :func:`graspopt.vision.proximity.closest_points`).
+        signs, on the closest points of :func:`graspopt.proximity.closest_points`).
     """
     local = (np.asarray(tips) - pose[:3, 3]) @ pose[:3, :3]
     return np.maximum(0.0, _signed_distance(mesh, local) + np.asarray(radii))
@@ -207,15 +209,13 @@ def _signed_distance(mesh, points) -> np.ndarray:
     inside: ``trimesh.proximity.signed_distance``'s signs on the exact closest points.
 
     trimesh's closest points (an r-tree's candidate triangles, with a Python loop per point) cost
-    three times :func:`graspopt.vision.proximity.closest_points` and can miss the closest triangle
+    three times :func:`graspopt.proximity.closest_points` and can miss the closest triangle
     (by up to 1.3 micrometres, points 6 mm about a torus of 576 faces). As trimesh, the sign is the
     closest triangle's normal's where the point projects onto that triangle, else the ray test of
     ``mesh.contains``.
     """
     from trimesh import tol
     from trimesh.triangles import points_to_barycentric
-
-    from .vision.proximity import closest_points
 
     points = np.asarray(points, dtype=np.float64)
     closest, distance, face = closest_points(mesh, points)

@@ -893,7 +893,7 @@ def test_vision_costs_at_most_one_random_object(paper_hand, method):
 def test_closest_points_agree_with_every_triangle():
     """The bounded search against the closest point of every triangle (trimesh's per-pair routine),
     on a random object, the box and a mesh with a triangle of no area; points near, on and far."""
-    from graspopt.vision.proximity import closest_points
+    from graspopt.proximity import closest_points
 
     rng = np.random.default_rng(0)
     flat = trimesh.Trimesh(

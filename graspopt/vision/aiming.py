@@ -28,10 +28,10 @@ from .._validate import as_hand, as_real, as_vector
 from ..collision import sensing_clashes
 from ..errors import GraspError
 from ..ik import frame_pose_table, joint_grid, move_tip
+from ..proximity import closest_points
 from .camera import Camera
 from .chain import sensor_chain
 from .cross import measure_cross, measure_with_hand, sensor_frames
-from .proximity import closest_points
 from .rays import ray_caster, rigid_original
 from .sensor_errors import SensorErrors
 
