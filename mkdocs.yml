@@ -76,6 +76,7 @@ nav:
       - Collision: reference/collision.md
       - Objects: reference/objects.md
       - Mesh units: reference/units.md
+      - Closest points on a mesh: reference/proximity.md
       - Vision: reference/vision.md
       - Planner: reference/planner.md
       - Grasp files: reference/plan_file.md
