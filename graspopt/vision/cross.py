@@ -637,13 +637,14 @@ def _pose_jacobians(caster, rays, which, T_L, T_C, fits, weights, selections):
 
     ``rays`` (k, 3): the camera-frame rays of the stripe pixels; ``which`` (k,) their stripe.
     """
-    # The unmoved poses, then the laser's 6 twists (camera unmoved), then the camera's 6.
-    moved_L = [twisted_pose(T_L, twist) for twist in _TWISTS]
-    moved_C = [twisted_pose(T_C, twist) for twist in _TWISTS]
-    T_Ls = np.array([T_L, *moved_L, *[T_L] * 6])
-    T_Cs = np.array([T_C, *[T_C] * 6, *moved_C])
-    n = len(T_Ls)
-    o, R_L, c, R_C = T_Ls[:, :3, 3], T_Ls[:, :3, :3], T_Cs[:, :3, 3], T_Cs[:, :3, :3]
+    # The unmoved poses, then the laser's 6 twists (camera unmoved), then the camera's 6: the twists'
+    # rotations are fixed, so each moved pose is one product (as :func:`twisted_pose` forms it).
+    n = 1 + 2 * len(_TWISTS)
+    R_L, o = np.broadcast_to(T_L[:3, :3], (n, 3, 3)).copy(), np.broadcast_to(T_L[:3, 3], (n, 3)).copy()
+    R_C, c = np.broadcast_to(T_C[:3, :3], (n, 3, 3)).copy(), np.broadcast_to(T_C[:3, 3], (n, 3)).copy()
+    R_L[1:7], R_C[7:] = _TWIST_ROTATIONS @ T_L[:3, :3], _TWIST_ROTATIONS @ T_C[:3, :3]
+    o[1:7] += _TWISTS[:, :3]
+    c[7:] += _TWISTS[:, :3]
     d = rays @ R_C.transpose(0, 2, 1)  # (n, k, 3) world-frame rays
     n_plane = np.where((which == 0)[None, :, None], R_L[:, None, :, 1], R_L[:, None, :, 0])
     scale = np.einsum("bki,bi->bk", n_plane, o - c) / np.einsum("bki,bki->bk", d, n_plane)
@@ -680,6 +681,7 @@ def _pose_jacobians(caster, rays, which, T_L, T_C, fits, weights, selections):
 # round-off), as the 6 twists ``(6, 6)`` of one pose, and for the laser's and the camera's (12,).
 _TWISTS = np.diag([1e-6] * 3 + [1e-5] * 3)
 _TWIST_STEPS = np.tile(np.diag(_TWISTS), 2)
+_TWIST_ROTATIONS = np.array([twisted_pose(np.eye(4), twist)[:3, :3] for twist in _TWISTS])  # (6, 3, 3)
 
 
 def measure_with_hand(
