@@ -47,7 +47,7 @@ import numpy as np
 from .._validate import as_count, as_real
 from ..errors import GraspError
 from .camera import Camera, as_pose, twisted_pose
-from .rays import first_hits_among, ray_caster
+from .rays import first_distances_among, first_hits_among, ray_caster
 from .sensor_errors import SensorErrors
 
 # Most rays simulated on each side of the crossing, per stripe (about one per image pixel).
@@ -555,7 +555,7 @@ def _stripe_pixels(caster, blockers, T_L, T_C, camera, errors, window, fan_deg, 
     # the neighbourhood of the crossing is simulated (|lateral| <= 1.25 window, on surfaces up to
     # 75 deg steep), with about one ray per image pixel along the stripe (f rays per radian at a
     # camera distance close to the range) and at most 2 * MAX_RAYS_PER_SIDE + 1 rays per stripe.
-    _, r0, source, _ = _cast(scene, o[None], ez[None])
+    r0, source, _ = first_distances_among(scene, o[None], ez[None])
     r0 = float(r0[0])
     if not math.isfinite(r0):
         return "missed: the laser axis does not hit the object"
@@ -600,7 +600,7 @@ def _stripe_pixels(caster, blockers, T_L, T_C, camera, errors, window, fan_deg, 
     pixels, contrast = pixels[in_view], contrast[in_view]
     k_centre = int(np.searchsorted(cand, centre))
     sight /= dist[:, None]
-    _, first, source, _ = _cast(scene, np.broadcast_to(c, sight.shape).copy(), sight)
+    first, source, _ = first_distances_among(scene, np.broadcast_to(c, sight.shape), sight)
     seen = first >= dist - (1e-6 + 1e-5 * dist)
     if not seen[k_centre]:
         by = "the hand" if source[k_centre] > 0 else "the object"
@@ -669,7 +669,7 @@ def _pose_jacobians(caster, rays, which, T_L, T_C, fits, weights, selections):
     m = np.column_stack([-slopes, np.ones(n)])
     normals = np.einsum("bij,bj->bi", R_L, m / np.linalg.norm(m, axis=1, keepdims=True))
     # The beam moves with the laser's twists only: 7 rays (the camera's rows share the first).
-    _, beam_range = caster.first_hits(o[:7], R_L[:7, :, 2])
+    _, beam_range = caster.first_distances(o[:7], R_L[:7, :, 2])
     true_range = np.concatenate([beam_range, np.repeat(beam_range[:1], 6)])
     error = np.column_stack([ranges @ weights - true_range, normals, ranges[:, 0] - ranges[:, 1]])  # (n, 5)
     J = ((error[1:] - error[0]) / _TWIST_STEPS[:, None]).T  # (5, 12)

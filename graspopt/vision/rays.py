@@ -47,8 +47,8 @@ class RayCaster:
                 stacklevel=3,
             )
         self.face_normals = np.asarray(mesh.face_normals)
-        self.vertices = np.asarray(mesh.vertices)
-        self.first_corner = np.asarray(mesh.faces)[:, 0]
+        # Each face's first corner: a point of its plane, for the float64 hit distance.
+        self.face_corners = np.asarray(mesh.vertices)[np.asarray(mesh.faces)[:, 0]]
 
     def first_hits(self, origins, directions, faces: bool = False):
         """First intersection of each ray with the mesh.
@@ -67,21 +67,27 @@ class RayCaster:
         distance : (n,) float
             Distance from the origin to the hit (``inf`` where it misses).
         """
-        points = np.full(origins.shape, np.nan)
-        distance = np.full(len(origins), np.inf)
-        tri = np.asarray(self._first(origins, directions))
-        hit = np.flatnonzero(tri >= 0)
-        if len(hit):
-            # The hit, recomputed in float64 on the triangle's plane (embree works in float32).
-            normals = self.face_normals[tri[hit]]
-            corner = self.vertices[self.first_corner[tri[hit]]]
-            o, d = origins[hit], directions[hit]
-            t = np.einsum("ij,ij->i", normals, corner - o) / np.einsum("ij,ij->i", normals, d)
-            points[hit] = o + t[:, None] * d
-            distance[hit] = t
+        tri, distance = self.first_distances(origins, directions)
+        points = origins + np.where(tri >= 0, distance, np.nan)[:, None] * directions
         if faces:
             return points, distance, tri
         return points, distance
+
+    def first_distances(self, origins, directions):
+        """Index of the first triangle each ray hits ``(n,) int`` (-1 where it misses) and the distance
+        to the hit ``(n,) float`` (``inf`` where it misses)."""
+        tri = self._first(origins, directions)
+        distance = np.full(len(tri), np.inf)
+        hit = np.flatnonzero(tri >= 0)
+        if len(hit):
+            # The hit, recomputed in float64 on the triangle's plane (embree works in float32).
+            face = tri[hit]
+            normals = self.face_normals[face]
+            o, d = origins[hit], directions[hit]
+            distance[hit] = np.einsum("ij,ij->i", normals, self.face_corners[face] - o) / np.einsum(
+                "ij,ij->i", normals, d
+            )
+        return tri, distance
 
 
 @functools.lru_cache(maxsize=1)
@@ -195,12 +201,20 @@ def first_hits_among(casters, origins, directions):
     faces : (n,) int
         The hit face of that caster's mesh (-1: none).
     """
-    points = np.full(origins.shape, np.nan)
-    distance = np.full(len(origins), np.inf)
-    source = np.full(len(origins), -1)
-    faces = np.full(len(origins), -1)
-    for k, caster in enumerate(casters):
-        p, d, tri = caster.first_hits(origins, directions, faces=True)
-        closer = d < distance
-        points[closer], distance[closer], source[closer], faces[closer] = p[closer], d[closer], k, tri[closer]
+    distance, source, faces = first_distances_among(casters, origins, directions)
+    points = origins + np.where(source >= 0, distance, np.nan)[:, None] * directions
     return points, distance, source, faces
+
+
+def first_distances_among(casters, origins, directions):
+    """:func:`first_hits_among` without the points: ``distance (n,)``, ``source (n,)``, ``faces (n,)``."""
+    distance, source, faces = None, None, None
+    for k, caster in enumerate(casters):
+        tri, d = caster.first_distances(origins, directions)
+        if k == 0:
+            distance, faces = d, tri
+            source = np.where(tri >= 0, 0, -1)
+            continue
+        closer = d < distance
+        distance[closer], source[closer], faces[closer] = d[closer], k, tri[closer]
+    return distance, source, faces
