@@ -38,6 +38,7 @@ camera meets the surface at a grazing angle.
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, field, replace
 from typing import NamedTuple
@@ -267,18 +268,19 @@ def _cast(casters, origins, directions):
     return points, distance, source, normals
 
 
-def _estimate(pixels, sigma, which, k_centre, T_L, T_C, camera, gates):
+def _estimate(rays, sigma, which, k_centre, T_L, T_C, camera, gates):
     """Range and inward normal from stripe pixels, triangulated with the (believed) poses ``T_L, T_C``.
 
-    ``pixels`` (k, 2) with their noise ``sigma`` (k,) and stripe ``which`` (k,); the crossing point is
-    ``pixels[k_centre]`` (in stripe x) and again last (in stripe y).
+    ``rays`` (k, 3): the camera-frame rays of the pixels (:meth:`Camera.back_project`), with their
+    noise ``sigma`` (k,) and stripe ``which`` (k,); the crossing point is ``rays[k_centre]`` (in
+    stripe x) and again last (in stripe y).
 
     Returns ``(range, normal (3,), fits, stripes)`` or a reason string.
     """
     window, crease_tol, min_points, grazing, min_tri = gates
     o, R_L, c, R_C = T_L[:3, 3], T_L[:3, :3], T_C[:3, 3], T_C[:3, :3]
     ex, ey = R_L[:, 0], R_L[:, 1]
-    d = camera.back_project(pixels) @ R_C.T
+    d = rays @ R_C.T
     n_plane = np.where((which == 0)[:, None], ey, ex)  # stripe x: x-z plane, normal y_L
     nd = np.einsum("ij,ij->i", d, n_plane)
     sin_tri = np.abs(nd) / np.linalg.norm(d, axis=1)
@@ -331,21 +333,22 @@ def _estimate(pixels, sigma, which, k_centre, T_L, T_C, camera, gates):
     return range_est, normal, fits, (weights / weights.sum(), tuple(stripes), selections)
 
 
-def _noise_covariance(fits, weights, m_local, R_L, surface: bool) -> np.ndarray:
-    """(4, 4) covariance of (range, normal) from the fits' own variances (noise or surface misfit)."""
-    if surface:
-        var_r = np.array([f.surface_var_range for f in fits])
-        var_s = np.array([f.surface_var_slope for f in fits])
-    else:
-        var_r = np.array([f.var_range for f in fits])
-        var_s = np.array([f.var_slope for f in fits])
+def _noise_covariances(fits, weights, m_local, R_L) -> dict:
+    """(4, 4) covariances of (range, normal) from the fits' own variances: ``"stripe"`` (the noise) and
+    ``"surface"`` (the misfit beyond it)."""
     n_local = m_local / np.linalg.norm(m_local)
     # d n / d(a1, b1) = -(I - n n^T) [e_x, e_y] / |m|, in the laser frame.
     J = R_L @ (-(np.eye(3) - np.outer(n_local, n_local))[:, :2] / np.linalg.norm(m_local))
-    cov = np.zeros((4, 4))
-    cov[0, 0] = float(weights**2 @ var_r)
-    cov[1:, 1:] = J @ np.diag(var_s) @ J.T
-    return cov
+    out = {}
+    for term, var_r, var_s in (
+        ("stripe", [f.var_range for f in fits], [f.var_slope for f in fits]),
+        ("surface", [f.surface_var_range for f in fits], [f.surface_var_slope for f in fits]),
+    ):
+        cov = np.zeros((4, 4))
+        cov[0, 0] = float(weights**2 @ np.array(var_r))
+        cov[1:, 1:] = J @ np.diag(var_s) @ J.T
+        out[term] = cov
+    return out
 
 
 def measure_cross(
@@ -479,23 +482,19 @@ def measure_cross(
     # agree only when the believed poses are the true ones).
     pixels = np.vstack([pixels, pixels[k_centre]])
     sigma, which = np.append(sigma, sigma[k_centre]), np.append(which, 1)
-    result = _estimate(pixels, sigma, which, k_centre, T_L, T_C, camera, gates)
+    rays = camera.back_project(pixels)
+    result = _estimate(rays, sigma, which, k_centre, T_L, T_C, camera, gates)
     if isinstance(result, str):
         return _invalid(result)
     range_est, normal, fits, (weights, stripes, selections) = result
     R_L, o, ez = T_L[:3, :3], T_L[:3, 3], T_L[:3, 2]
     m_local = np.array([-fits[0].slope, -fits[1].slope, 1.0])
-    budget = {
-        "stripe": _noise_covariance(fits, weights, m_local, R_L, surface=False),
-        "surface": _noise_covariance(fits, weights, m_local, R_L, surface=True),
-    }
+    budget = _noise_covariances(fits, weights, m_local, R_L)
     # The two stripes' ranges at the crossing must agree within what the errors explain (their
     # noise, their misfit and the pose errors, which move the two light planes differently).
     var_gap = sum(f.var_range + f.surface_var_range for f in fits)
     if any(columns is not None for columns in terms.values()):
-        J_L, J_C = _pose_jacobians(
-            caster, camera.back_project(pixels), which, T_L, T_C, fits, weights, selections
-        )
+        J_L, J_C = _pose_jacobians(caster, rays, which, T_L, T_C, fits, weights, selections)
         for name, columns in terms.items():
             if columns is not None:
                 J = J_L @ columns[0] + J_C @ columns[1]
@@ -620,9 +619,17 @@ def _calibration_terms(errors: SensorErrors):
     """Twist columns ``(6, 12)`` for the laser and the camera: each device's own 6 calibration errors."""
     if errors.calibration_mm == 0 and errors.calibration_deg == 0:
         return None
-    per_device = np.diag(errors.calibration_sigma())
+    return _calibration_columns(errors.calibration_mm, errors.calibration_deg)
+
+
+@functools.lru_cache(maxsize=8)
+def _calibration_columns(calibration_mm: float, calibration_deg: float):
+    """:func:`_calibration_terms`' columns, built once per error model (read-only arrays)."""
+    sigma = SensorErrors(calibration_mm=calibration_mm, calibration_deg=calibration_deg).calibration_sigma()
+    per_device = np.diag(sigma)
     laser = np.hstack([per_device, np.zeros((6, 6))])
     cam = np.hstack([np.zeros((6, 6)), per_device])
+    laser.flags.writeable = cam.flags.writeable = False
     return laser, cam
 
 
