@@ -24,10 +24,18 @@ def as_pose(pose, field: str = "pose") -> np.ndarray:
     T = as_float_array(pose, field)
     if T.shape != (4, 4) or not np.isfinite(T).all():
         raise GraspError(f"{field} must be a finite (4, 4) transform, got shape {T.shape}")
-    (a, b, c), (d, e, f), (g, h, i) = T[:3, :3].tolist()
+    # In Python floats: a pose is checked per measurement, and numpy's per-call cost dominates 3 x 3.
+    (a, b, c, _), (d, e, f, _), (g, h, i, _), last = T.tolist()
     det = a * (e * i - f * h) - b * (d * i - f * g) + c * (d * h - e * g)
-    gram_error = np.abs(T[:3, :3].T @ T[:3, :3] - np.eye(3)).max()
-    if not (det > 0 and gram_error < 1e-6) or T[3].tolist() != [0.0, 0.0, 0.0, 1.0]:
+    gram_error = max(
+        abs(a * a + d * d + g * g - 1.0),
+        abs(b * b + e * e + h * h - 1.0),
+        abs(c * c + f * f + i * i - 1.0),
+        abs(a * b + d * e + g * h),
+        abs(a * c + d * f + g * i),
+        abs(b * c + e * f + h * i),
+    )
+    if not (det > 0 and gram_error < 1e-6) or last != [0.0, 0.0, 0.0, 1.0]:
         raise GraspError(f"{field} is not a rigid transform (rotation not orthonormal or bad last row)")
     return T
 

@@ -128,17 +128,23 @@ def _invalid(reason: str, stripes=None, **known) -> CrossMeasurement:
     return CrossMeasurement(False, reason, nan3, nan3, np.nan, stripes=stripes or empty, **known)
 
 
+def _row_norms(x) -> np.ndarray:
+    """Euclidean norm of each row of ``x`` (k, 3), as ``np.linalg.norm(x, axis=1)`` computes it."""
+    return np.sqrt((x * x).sum(axis=1))
+
+
 def _rng(rng) -> np.random.Generator:
     return rng if isinstance(rng, np.random.Generator) else np.random.default_rng(rng)
 
 
-def _quadratic_fit(x, y, window):
+def _quadratic_fit(x, y, window, residuals: bool = True):
     """Least-squares ``y = e0 + e1 x + e2 x^2``.
 
-    Returns the coefficients ``[e0, e1, e2]``, the residuals (k,) and the diagonal of
-    ``(A^T A)^-1`` (the coefficient variances per unit residual variance). The normal equations
-    are formed from power sums of ``s = x / window`` (well conditioned) and inverted in closed form:
-    the arrays are small, so this is several times faster than generic linear algebra.
+    Returns the coefficients ``[e0, e1, e2]``, the residuals (k,) (None without ``residuals``) and
+    the diagonal of ``(A^T A)^-1`` (the coefficient variances per unit residual variance). The
+    normal equations are formed from power sums of ``s = x / window`` (well conditioned) and
+    inverted in closed form: the arrays are small, so this is several times faster than generic
+    linear algebra.
     """
     s = x / window
     s2 = s * s
@@ -151,7 +157,7 @@ def _quadratic_fit(x, y, window):
     e0 = (a00 * t0 + a01 * t1 + a02 * t2) / det
     e1 = (a01 * t0 + a11 * t1 + a12 * t2) / det
     e2 = (a02 * t0 + a12 * t1 + a22 * t2) / det
-    res = y - (e0 + e1 * s + e2 * s2)
+    res = y - (e0 + e1 * s + e2 * s2) if residuals else None
     return [e0, e1 / window, e2 / window**2], res, (a00 / det, a11 / det / window**2)
 
 
@@ -207,7 +213,7 @@ def _stripe_fit(u, w, sens, sigma, window, abs_tol, min_points, grazing):
     near = np.abs(u) <= window
     if why := too_few(u[near]):
         return why
-    c, _, _ = _quadratic_fit(u[near], w[near], window)
+    c, _, _ = _quadratic_fit(u[near], w[near], window, residuals=False)
     phi = math.atan(c[1])
     if abs(phi) > grazing:  # the incidence is at least this stripe's slope angle
         return (
@@ -283,7 +289,7 @@ def _estimate(rays, sigma, which, k_centre, T_L, T_C, camera, gates):
     d = rays @ R_C.T
     n_plane = np.where((which == 0)[:, None], ey, ex)  # stripe x: x-z plane, normal y_L
     nd = np.einsum("ij,ij->i", d, n_plane)
-    sin_tri = np.abs(nd) / np.linalg.norm(d, axis=1)
+    sin_tri = np.abs(nd) / _row_norms(d)
     if sin_tri[k_centre] < math.sin(min_tri):
         return (
             f"no_baseline: the camera sees the crossing within {math.degrees(min_tri):.1f} deg of a light "
@@ -329,16 +335,17 @@ def _estimate(rays, sigma, which, k_centre, T_L, T_C, camera, gates):
     m = np.array([-fits[0].slope, -fits[1].slope, 1.0])
     # Each fit's points, as indices into ``pixels``.
     selections = tuple(members[k][fits[k].used] for k in (0, 1))
-    normal = R_L @ (m / np.linalg.norm(m))
+    normal = R_L @ (m / math.sqrt(m @ m))
     return range_est, normal, fits, (weights / weights.sum(), tuple(stripes), selections)
 
 
 def _noise_covariances(fits, weights, m_local, R_L) -> dict:
     """(4, 4) covariances of (range, normal) from the fits' own variances: ``"stripe"`` (the noise) and
     ``"surface"`` (the misfit beyond it)."""
-    n_local = m_local / np.linalg.norm(m_local)
+    length = math.sqrt(m_local @ m_local)
+    n_local = m_local / length
     # d n / d(a1, b1) = -(I - n n^T) [e_x, e_y] / |m|, in the laser frame.
-    J = R_L @ (-(np.eye(3) - np.outer(n_local, n_local))[:, :2] / np.linalg.norm(m_local))
+    J = R_L @ (-(np.eye(3) - np.outer(n_local, n_local))[:, :2] / length)
     out = {}
     for term, var_r, var_s in (
         ("stripe", [f.var_range for f in fits], [f.var_slope for f in fits]),
@@ -509,9 +516,9 @@ def measure_cross(
     range_std = float(np.sqrt(covariance[0, 0]))
     angle_std = float(np.sqrt(max(np.trace(covariance[1:, 1:]), 0.0)))
     point = o + range_est * ez
-    incidence = float(np.arccos(np.clip(normal @ ez, -1.0, 1.0)))
-    line_of_sight = (point - T_C[:3, 3]) / np.linalg.norm(point - T_C[:3, 3])
-    view_angle = float(np.arccos(np.clip(normal @ line_of_sight, -1.0, 1.0)))
+    incidence = float(np.arccos(min(max(normal @ ez, -1.0), 1.0)))
+    sight = point - T_C[:3, 3]
+    view_angle = float(np.arccos(min(max(normal @ (sight / math.sqrt(sight @ sight)), -1.0), 1.0)))
     known = {
         "range_std": range_std,
         "angle_std": angle_std,
@@ -562,12 +569,12 @@ def _stripe_pixels(caster, blockers, T_L, T_C, camera, errors, window, fan_deg, 
         return "occluded: the laser beam is blocked by the hand before it reaches the object"
     reach = 1.25 * window
     half_tan = min(math.tan(math.radians(fan_deg)), reach / max(r0 - 3.75 * reach, 0.2 * r0))
-    per_side = int(np.clip(half_tan * max(camera.fx, camera.fy), 10, MAX_RAYS_PER_SIDE))
+    per_side = int(min(max(half_tan * max(camera.fx, camera.fy), 10), MAX_RAYS_PER_SIDE))
     n_rays = 2 * per_side + 1
     centre = per_side
     t = np.linspace(-half_tan, half_tan, n_rays)[:, None]
     dirs = np.concatenate([ez + t * ex, ez + t * ey])
-    dirs /= np.linalg.norm(dirs, axis=1, keepdims=True)
+    dirs /= _row_norms(dirs)[:, None]
     lit, _, _, lit_normals = _cast(scene, np.broadcast_to(o, dirs.shape).copy(), dirs)
     if not np.isfinite(lit[centre, 0]):
         return "missed: the crossing ray found no surface"
@@ -589,7 +596,7 @@ def _stripe_pixels(caster, blockers, T_L, T_C, camera, errors, window, fan_deg, 
 
     # 2. Visibility: in the image, in front of the camera, nothing in between.
     sight = lit[cand] - c
-    dist = np.linalg.norm(sight, axis=1)
+    dist = _row_norms(sight)
     pixels, depth = camera.project(sight @ R_C)
     in_view = camera.in_image(pixels) & (depth > 0)
     k_centre = int(np.searchsorted(cand, centre))
@@ -674,7 +681,7 @@ def _pose_jacobians(caster, rays, which, T_L, T_C, fits, weights, selections):
         ranges[:, k] = c0 + sp * xi0 + cp * eta0
         slopes[:, k] = np.tan(phi + np.arctan(e[:, 1] + 2.0 * e[:, 2] * xi0))
     m = np.column_stack([-slopes, np.ones(n)])
-    normals = np.einsum("bij,bj->bi", R_L, m / np.linalg.norm(m, axis=1, keepdims=True))
+    normals = np.einsum("bij,bj->bi", R_L, m / _row_norms(m)[:, None])
     # The beam moves with the laser's twists only: 7 rays (the camera's rows share the first).
     _, beam_range = caster.first_distances(o[:7], R_L[:7, :, 2])
     true_range = np.concatenate([beam_range, np.repeat(beam_range[:1], 6)])
