@@ -135,6 +135,8 @@ class Camera:
         """
         p = np.atleast_2d(np.asarray(points_cam, dtype=float))
         z = p[:, 2]
+        if (z > 0).all():  # the usual case, without the masking
+            return np.column_stack([self.fx * p[:, 0] / z + self.cx, self.fy * p[:, 1] / z + self.cy]), z
         with np.errstate(divide="ignore", invalid="ignore"):
             u = np.where(z > 0, self.fx * p[:, 0] / z + self.cx, np.nan)
             v = np.where(z > 0, self.fy * p[:, 1] / z + self.cy, np.nan)

@@ -278,8 +278,8 @@ def _estimate(rays, sigma, which, k_centre, T_L, T_C, camera, gates):
     """Range and inward normal from stripe pixels, triangulated with the (believed) poses ``T_L, T_C``.
 
     ``rays`` (k, 3): the camera-frame rays of the pixels (:meth:`Camera.back_project`), with their
-    noise ``sigma`` (k,) and stripe ``which`` (k,); the crossing point is ``rays[k_centre]`` (in
-    stripe x) and again last (in stripe y).
+    noise ``sigma`` (k,) and stripe ``which`` (k,), stripe x's points first; the crossing point is
+    ``rays[k_centre]`` (in stripe x) and again last (in stripe y).
 
     Returns ``(range, normal (3,), fits, stripes)`` or a reason string.
     """
@@ -297,8 +297,10 @@ def _estimate(rays, sigma, which, k_centre, T_L, T_C, camera, gates):
         )
     keep = sin_tri >= math.sin(min_tri)
     keep[k_centre] = keep[-1] = True
-    d, nd, n_plane, which, sigma = d[keep], nd[keep], n_plane[keep], which[keep], sigma[keep]
-    k_centre = int(np.count_nonzero(keep[:k_centre]))
+    kept = np.flatnonzero(keep)
+    if len(kept) < len(keep):
+        d, nd, n_plane, which, sigma = d[keep], nd[keep], n_plane[keep], which[keep], sigma[keep]
+        k_centre = int(np.count_nonzero(keep[:k_centre]))
     scale = (n_plane @ (o - c)) / nd
     pts = c + scale[:, None] * d
     local = (pts - o) @ R_L
@@ -309,15 +311,14 @@ def _estimate(rays, sigma, which, k_centre, T_L, T_C, camera, gates):
         dP = scale[:, None] * (a - d * ((n_plane @ a) / nd)[:, None])
         sens[:, :, j] = dP @ R_L
     stripes, fits, members = [], [], []
-    kept = np.flatnonzero(keep)
-    for k in (0, 1):
-        on = which == k
+    split = int(np.searchsorted(which, 1))  # stripe x's points come first
+    for k, on in enumerate((slice(0, split), slice(split, None))):
         stripes.append(pts[on])
         members.append(kept[on])
         fit = _stripe_fit(
             local[on, k],
             local[on, 2],
-            sens[on][:, [k, 2], :],
+            sens[on, [k, 2], :],
             sigma[on],
             window,
             crease_tol,
@@ -579,7 +580,8 @@ def _stripe_pixels(caster, blockers, T_L, T_C, camera, errors, window, fan_deg, 
     if not np.isfinite(lit[centre, 0]):
         return "missed: the crossing ray found no surface"
     stripe = np.repeat([0, 1], n_rays)
-    lateral = np.where(stripe == 0, (lit - o) @ ex, (lit - o) @ ey)  # NaN where a ray missed
+    from_laser = lit - o
+    lateral = np.where(stripe == 0, from_laser @ ex, from_laser @ ey)  # NaN where a ray missed
     with np.errstate(invalid="ignore"):
         cand = np.flatnonzero(np.abs(lateral) <= 1.25 * window)  # only the neighbourhood matters
     cand = cand[cand != n_rays + centre]  # the axis ray once, in stripe x
@@ -673,13 +675,13 @@ def _pose_jacobians(caster, rays, which, T_L, T_C, fits, weights, selections):
         xi, eta = cp * u + sp * w, cp * w - sp * u
         A = np.stack([np.ones_like(xi), xi, xi * xi], axis=2)  # (n, m, 3)
         normal_matrix, rhs = A.transpose(0, 2, 1) @ A, A.transpose(0, 2, 1) @ eta[..., None]
-        e = np.linalg.solve(normal_matrix, rhs)[..., 0]
+        e0, e1, e2 = np.linalg.solve(normal_matrix, rhs)[..., 0].T
         xi0 = np.zeros(n)
         for _ in range(4):
-            xi0 = (e[:, 0] + e[:, 1] * xi0 + e[:, 2] * xi0**2) * sp / cp
-        eta0 = e[:, 0] + e[:, 1] * xi0 + e[:, 2] * xi0**2
+            xi0 = (e0 + e1 * xi0 + e2 * xi0**2) * sp / cp
+        eta0 = e0 + e1 * xi0 + e2 * xi0**2
         ranges[:, k] = c0 + sp * xi0 + cp * eta0
-        slopes[:, k] = np.tan(phi + np.arctan(e[:, 1] + 2.0 * e[:, 2] * xi0))
+        slopes[:, k] = np.tan(phi + np.arctan(e1 + 2.0 * e2 * xi0))
     m = np.column_stack([-slopes, np.ones(n)])
     normals = np.einsum("bij,bj->bi", R_L, m / _row_norms(m)[:, None])
     # The beam moves with the laser's twists only: 7 rays (the camera's rows share the first).
