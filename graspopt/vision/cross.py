@@ -234,7 +234,7 @@ def _stripe_fit(u, w, sens, sigma, window, abs_tol, min_points, grazing):
     slope = e[1] + 2.0 * e[2] * xi
     g = (cp * sens[:, 1, :] - sp * sens[:, 0, :]) - slope[:, None] * (cp * sens[:, 0, :] + sp * sens[:, 1, :])
     sigma2 = sigma**2 * np.einsum("ij,ij->i", g, g)
-    sigma_rms = math.sqrt(sigma2.mean())
+    sigma_rms = math.sqrt(sigma2.sum() / len(sigma2))  # the mean, without np.mean's dispatch
     if rms > 1.5 * sigma_rms + abs_tol or np.abs(res).max() > 5.0 * math.sqrt(sigma2.max()) + 3 * abs_tol:
         return f"edge: fit residual {rms * 1e6:.1f} um RMS, the noise explains {sigma_rms * 1e6:.1f} um"
     # The misfit beyond what the noise explains, less three standard deviations of the noise's own

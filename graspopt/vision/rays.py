@@ -77,13 +77,16 @@ class RayCaster:
         """Index of the first triangle each ray hits ``(n,) int`` (-1 where it misses) and the distance
         to the hit ``(n,) float`` (``inf`` where it misses)."""
         tri = self._first(origins, directions)
+        hit = tri >= 0
+        if hit.all():  # often so (the object's own lines of sight): no selection
+            face, o, d, hit = tri, origins, np.ascontiguousarray(directions), slice(None)
+        else:
+            hit = np.flatnonzero(hit)
+            face, o, d = tri[hit], origins[hit], directions[hit]
         distance = np.full(len(tri), np.inf)
-        hit = np.flatnonzero(tri >= 0)
-        if len(hit):
+        if len(face):
             # The hit, recomputed in float64 on the triangle's plane (embree works in float32).
-            face = tri[hit]
             normals = self.face_normals[face]
-            o, d = origins[hit], directions[hit]
             distance[hit] = np.einsum("ij,ij->i", normals, self.face_corners[face] - o) / np.einsum(
                 "ij,ij->i", normals, d
             )
