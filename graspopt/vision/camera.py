@@ -10,6 +10,7 @@ with pixel centres at integer coordinates, so the image spans ``-0.5 <= u < widt
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -109,8 +110,9 @@ class Camera:
             as_count(getattr(self, field), f"Camera.{field}", low=1)
 
     @classmethod
+    @functools.cache
     def default(cls) -> Camera:
-        """The default micro-camera (640 x 480, f = 500 px)."""
+        """The default micro-camera (640 x 480, f = 500 px); one shared instance (it is immutable)."""
         return cls()
 
     @property

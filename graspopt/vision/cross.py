@@ -488,8 +488,12 @@ def measure_cross(
     pixels, sigma, which, k_centre = seen
     # The crossing point belongs to both stripes: it is triangulated on each light plane (the two
     # agree only when the believed poses are the true ones).
-    pixels = np.vstack([pixels, pixels[k_centre]])
-    sigma, which = np.append(sigma, sigma[k_centre]), np.append(which, 1)
+    again = slice(k_centre, k_centre + 1)
+    pixels, sigma, which = (
+        np.concatenate([pixels, pixels[again]]),
+        np.concatenate([sigma, sigma[again]]),
+        np.concatenate([which, [1]]),
+    )
     rays = camera.back_project(pixels)
     result = _estimate(rays, sigma, which, k_centre, T_L, T_C, camera, gates)
     if isinstance(result, str):
