@@ -76,7 +76,7 @@ class RayCaster:
     def first_distances(self, origins, directions):
         """Index of the first triangle each ray hits ``(n,) int`` (-1 where it misses) and the distance
         to the hit ``(n,) float`` (``inf`` where it misses)."""
-        tri = self._first(origins, directions)
+        tri = np.asarray(self._first(origins, directions))
         hit = tri >= 0
         if hit.all():  # often so (the object's own lines of sight): no selection
             face, o, d, hit = tri, origins, np.ascontiguousarray(directions), slice(None)
@@ -211,7 +211,8 @@ def first_hits_among(casters, origins, directions):
 
 def first_distances_among(casters, origins, directions):
     """:func:`first_hits_among` without the points: ``distance (n,)``, ``source (n,)``, ``faces (n,)``."""
-    distance, source, faces = None, None, None
+    n = len(origins)
+    distance, source, faces = np.full(n, np.inf), np.full(n, -1), np.full(n, -1)
     for k, caster in enumerate(casters):
         tri, d = caster.first_distances(origins, directions)
         if k == 0:
