@@ -366,6 +366,31 @@ def test_a_mesh_and_its_ray_caster_are_freed_together():
     assert alive() is None
 
 
+def test_first_hits_among_takes_the_nearer_body_and_agrees_with_the_box_faces():
+    """Rays down onto a box with a smaller box above it: the first hit is the nearer face, at the
+    distance the faces' heights give; a ray past both misses (inf, -1, NaN point)."""
+    from graspopt.vision.rays import first_distances_among, first_hits_among, ray_caster
+
+    below = trimesh.creation.box(extents=[0.02, 0.02, 0.02])  # top face at z = 0.01
+    above = trimesh.creation.box(extents=[0.01, 0.01, 0.01])
+    above.apply_translation([0.0, 0.0, 0.05])  # top face at z = 0.055
+    casters = (ray_caster(below), ray_caster(above, closed=True))
+    origins = np.array([[0.0, 0.0, 0.1], [0.008, -0.003, 0.1], [0.05, 0.0, 0.1]])
+    directions = np.tile([0.0, 0.0, -1.0], (3, 1))
+    points, distance, source, faces = first_hits_among(casters, origins, directions)
+    np.testing.assert_allclose(distance[:2], [0.1 - 0.055, 0.1 - 0.01], atol=1e-12)
+    assert distance[2] == np.inf and list(source) == [1, 0, -1] and faces[2] == -1
+    np.testing.assert_allclose(points[:2], origins[:2] + distance[:2, None] * directions[:2], atol=1e-15)
+    assert np.isnan(points[2]).all()
+    np.testing.assert_allclose(casters[1].face_normals[faces[0]], [0.0, 0.0, 1.0], atol=1e-12)
+    only = first_distances_among(casters, origins, directions)
+    np.testing.assert_array_equal(only[0], distance)
+    np.testing.assert_array_equal(only[1], source)
+    np.testing.assert_array_equal(only[2], faces)
+    tri, own = casters[0].first_distances(origins, directions)
+    assert tri[2] == -1 and own[0] == pytest.approx(0.09, abs=1e-12)
+
+
 def test_moving_the_mesh_is_seen_by_the_next_measurement():
     """The per-mesh ray cache follows edits of the mesh (it is keyed on the mesh's data)."""
     box = load_object("box")

@@ -10,7 +10,6 @@ with pixel centres at integer coordinates, so the image spans ``-0.5 <= u < widt
 
 from __future__ import annotations
 
-import functools
 import math
 from dataclasses import dataclass
 
@@ -110,9 +109,8 @@ class Camera:
             as_count(getattr(self, field), f"Camera.{field}", low=1)
 
     @classmethod
-    @functools.cache
     def default(cls) -> Camera:
-        """The default micro-camera (640 x 480, f = 500 px); one shared instance (it is immutable)."""
+        """The default micro-camera (640 x 480, f = 500 px)."""
         return cls()
 
     @property

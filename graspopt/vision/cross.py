@@ -38,7 +38,6 @@ camera meets the surface at a grazing angle.
 
 from __future__ import annotations
 
-import functools
 import math
 from dataclasses import dataclass, field, replace
 from typing import NamedTuple
@@ -632,17 +631,9 @@ def _calibration_terms(errors: SensorErrors):
     """Twist columns ``(6, 12)`` for the laser and the camera: each device's own 6 calibration errors."""
     if errors.calibration_mm == 0 and errors.calibration_deg == 0:
         return None
-    return _calibration_columns(errors.calibration_mm, errors.calibration_deg)
-
-
-@functools.lru_cache(maxsize=8)
-def _calibration_columns(calibration_mm: float, calibration_deg: float):
-    """:func:`_calibration_terms`' columns, built once per error model (read-only arrays)."""
-    sigma = SensorErrors(calibration_mm=calibration_mm, calibration_deg=calibration_deg).calibration_sigma()
-    per_device = np.diag(sigma)
+    per_device = np.diag(errors.calibration_sigma())
     laser = np.hstack([per_device, np.zeros((6, 6))])
     cam = np.hstack([np.zeros((6, 6)), per_device])
-    laser.flags.writeable = cam.flags.writeable = False
     return laser, cam
 
 
