@@ -8,11 +8,14 @@ frame at ``o(theta)`` with axis ``z(theta)``, the residual is the part of ``d = 
            \\frac{\\partial e}{\\partial \\theta_j} = -(I - z z^T) \\frac{\\partial o}{\\partial \\theta_j}
            - \\dot z_j (z \\cdot d) - z (\\dot z_j \\cdot d), \\quad \\dot z_j = \\omega_j \\times z,
 
-with ``(v_j, omega_j)`` the columns of the world-aligned frame Jacobian; Levenberg-Marquardt
+with ``(v_j, omega_j)`` the columns of the world-aligned frame Jacobian. The solutions are those
+with ``e = 0`` and ``z . d > 0`` within the joint limits (:func:`point_finger`). On a pan-tilt finger
+(the paper hand's: the axis perpendicular to the bend's and meeting it) they are the closed form's
+(:meth:`graspopt.vision.chain.SensorChain.pointing_roots`: at most two, found for many targets at
+once); otherwise, and for the closest miss when no root is admissible, Levenberg-Marquardt
 clipped to the joint limits (two unknowns: a few iterations, no solver overhead) from several
-starts finds the solutions with ``e = 0`` and ``z . d > 0`` (:func:`point_finger`). The laser aims
-its beam that way; the eyed finger is placed by a search over its joint grid instead (see
-:func:`aim_sensors`).
+starts. The laser aims its beam that way; the eyed finger is placed by a search over its joint grid
+instead (see :func:`aim_sensors`).
 """
 
 from __future__ import annotations
@@ -25,10 +28,10 @@ from .._validate import as_hand, as_real, as_vector
 from ..collision import sensing_clashes
 from ..errors import GraspError
 from ..ik import frame_pose_table, joint_grid, move_tip
+from ..proximity import closest_points
 from .camera import Camera
 from .chain import sensor_chain
 from .cross import measure_cross, measure_with_hand, sensor_frames
-from .proximity import closest_points
 from .rays import ray_caster, rigid_original
 from .sensor_errors import SensorErrors
 
@@ -58,15 +61,17 @@ def point_finger(hand, q0, finger: str, target, n_starts: int = 4, tol: float = 
     target : (3,) float
         Point in the hand frame.
     n_starts : int
-        Starts besides ``q0``: the best-pointing postures of a (ring, bend) grid, at distinct ring
-        angles.
+        The iterative search's starts besides ``q0``: the best-pointing postures of a (ring, bend)
+        grid, at distinct ring angles.
     tol : float
         Largest accepted miss distance of the axis, metres.
 
     Returns
     -------
     list of (nq,) float
-        Distinct solutions within the joint limits, best first (the target in front of the frame).
+        Distinct solutions within the joint limits with the target in front of the frame: a
+        pan-tilt finger's closed-form roots nearest ``q0`` first (the sum of the joints' turns),
+        else the iterative search's in the order of its starts.
     float
         The smallest miss distance reached (metres), for the failure message.
     """
@@ -88,6 +93,17 @@ def point_finger(hand, q0, finger: str, target, n_starts: int = 4, tol: float = 
         return qq
 
     chain = sensor_chain(hand, spec.tip_frame, dofs)
+    if chain is not None and chain.pan_tilt:
+        roots, admissible, miss = _pointing_solutions(chain, target[None], lo, hi, full_turn, tol)
+        found = roots[0, admissible[0]]
+        if len(found):
+            # Nearest the current posture first (the sum of the joints' turns, a ring's modulo a turn).
+            turns = np.where(full_turn, np.angle(np.exp(1j * (found - q[dofs]))), found - q[dofs])
+            found = found[np.argsort(np.abs(turns).sum(axis=1), kind="stable")]
+            same = _same_angles(found, full_turn)
+            kept = [i for i in range(len(found)) if not any(same[i][j] for j in range(i))]
+            return [with_joints(theta) for theta in found[kept]], float(miss[0, admissible[0]].min())
+        # No root within the limits in front: the iterative search below reports the closest miss.
     if chain is not None:
 
         def residuals(theta):
@@ -115,6 +131,34 @@ def point_finger(hand, q0, finger: str, target, n_starts: int = 4, tol: float = 
         if not any(same[i][j] for j in kept):
             kept.append(i)
     return [with_joints(theta) for theta in found[kept]], best
+
+
+def _pointing_solutions(chain, targets, lo, hi, full_turn, tol):
+    """A pan-tilt chain's closed-form pointing roots (:meth:`SensorChain.pointing_roots`) at
+    ``targets (n, 3)``, wrapped into the joint limits ``lo, hi (2,)`` (a ``full_turn`` joint modulo a
+    turn, the other by the turns that bring it nearest the middle of its range).
+
+    Returns
+    -------
+    roots : (n, 4, 2) float
+    admissible : (n, 4) bool
+        Within the limits, the target in front of the frame and the axis within ``tol`` of it.
+    miss : (n, 4) float
+        Distance from each target to the axis at each root (metres; inf where there is no root).
+    """
+    roots = chain.pointing_roots(targets)
+    turn = 2 * np.pi
+    turns = np.where(full_turn, np.floor((roots - lo) / turn), np.round((roots - (lo + hi) / 2) / turn))
+    roots = roots - turn * turns
+    exists = np.isfinite(roots).all(axis=2)
+    admissible = exists & ((lo <= roots) & (roots <= hi)).all(axis=2)
+    miss = np.full(exists.shape, np.inf)
+    if admissible.any():
+        rows = np.nonzero(admissible)
+        e, _, along = chain.axis_residuals(roots[rows], targets[rows[0]])
+        miss[rows] = np.linalg.norm(e, axis=1)
+        admissible[rows] = (along > 0) & (miss[rows] <= tol)
+    return roots, admissible, miss
 
 
 def _solve_pointing(residuals, theta, lo, hi, tol, iterations: int = 40):
@@ -575,41 +619,46 @@ def back_off_fingers(hand, q, mesh, standoff: float = 0.02) -> np.ndarray:
     fingers = hand.grasping_fingers
     keys = [(name, float(standoff), q[hand.finger_dofs(name)].tobytes()) for name in fingers]
     out = q.copy()
-    if all(key in cache for key in keys):
-        for name, key in zip(fingers, keys, strict=True):
+    todo = []  # the fingers not backed off from these joint values before
+    for i, (name, key) in enumerate(zip(fingers, keys, strict=True)):
+        if key in cache:
             out[hand.finger_dofs(name)] = cache[key]
+        else:
+            todo.append(i)
+    if not todo:
         return out
-    tips = hand.fingertip_positions(q)
-    radii = np.array([hand.fingers[f].tip_radius for f in fingers])
+    tips = hand.fingertip_positions(q)[todo]
+    radii = np.array([hand.fingers[fingers[i]].tip_radius for i in todo])
     closest, dist, _ = closest_points(mesh, tips)
-    pending = dist < radii + 1e-3
-    outward = tips - closest
-    outward /= np.maximum(np.linalg.norm(outward, axis=1, keepdims=True), 1e-12)
-    down = outward - np.array([0.0, 0.0, 1.0])
-    down /= np.maximum(np.linalg.norm(down, axis=1, keepdims=True), 1e-12)
-    palm_down = np.broadcast_to([0.0, 0.0, -1.0], outward.shape)
-    sideways = np.cross([0.0, 0.0, 1.0], outward)
-    sideways /= np.maximum(np.linalg.norm(sideways, axis=1, keepdims=True), 1e-12)
-    slanted = [
-        (down + side) / np.maximum(np.linalg.norm(down + side, axis=1, keepdims=True), 1e-12)
-        for side in (sideways, -sideways)
-    ]
-    touching = np.flatnonzero(pending)
-    directions = np.stack([down, palm_down, outward, *slanted] * 2, axis=1)[touching]  # (t, 10, 3)
-    steps = np.repeat([standoff, standoff / 2], 5)
-    goals = tips[touching, None] + steps[:, None] * directions
-    # The tip must leave the surface, not slide along it (nor into the object): one query for every
-    # candidate goal of every touching finger, then per finger the first clear one it reaches.
-    clearances = closest_points(mesh, goals.reshape(-1, 3))[1].reshape(goals.shape[:2])
-    for i, finger_goals, clearance in zip(touching, goals, clearances, strict=True):
-        name = fingers[i]
-        for goal, step, gap in zip(finger_goals, steps, clearance, strict=True):
-            if gap < radii[i] + 0.4 * step:
-                continue
-            q_try = move_tip(hand, q, name, goal)
-            if q_try is not None:
-                out[hand.finger_dofs(name)] = q_try[hand.finger_dofs(name)]
-                break
+    touching = np.flatnonzero(dist < radii + 1e-3)
+    if len(touching):
+        tips, closest, radii = tips[touching], closest[touching], radii[touching]
+        outward = tips - closest
+        outward /= np.maximum(np.linalg.norm(outward, axis=1, keepdims=True), 1e-12)
+        down = outward - np.array([0.0, 0.0, 1.0])
+        down /= np.maximum(np.linalg.norm(down, axis=1, keepdims=True), 1e-12)
+        palm_down = np.broadcast_to([0.0, 0.0, -1.0], outward.shape)
+        sideways = np.cross([0.0, 0.0, 1.0], outward)
+        sideways /= np.maximum(np.linalg.norm(sideways, axis=1, keepdims=True), 1e-12)
+        slanted = [
+            (down + side) / np.maximum(np.linalg.norm(down + side, axis=1, keepdims=True), 1e-12)
+            for side in (sideways, -sideways)
+        ]
+        directions = np.stack([down, palm_down, outward, *slanted] * 2, axis=1)  # (t, 10, 3)
+        steps = np.repeat([standoff, standoff / 2], 5)
+        goals = tips[:, None] + steps[:, None] * directions
+        # The tip must leave the surface, not slide along it (nor into the object): one query for
+        # every candidate goal of every touching finger, then per finger the first clear one it reaches.
+        clearances = closest_points(mesh, goals.reshape(-1, 3))[1].reshape(goals.shape[:2])
+        for t, radius, finger_goals, clearance in zip(touching, radii, goals, clearances, strict=True):
+            name = fingers[todo[t]]
+            for goal, step, gap in zip(finger_goals, steps, clearance, strict=True):
+                if gap < radius + 0.4 * step:
+                    continue
+                q_try = move_tip(hand, q, name, goal)
+                if q_try is not None:
+                    out[hand.finger_dofs(name)] = q_try[hand.finger_dofs(name)]
+                    break
     if len(cache) >= _MAX_BACKED_OFF:  # started afresh: a verdict depends on its key alone
         cache.clear()
     for name, key in zip(fingers, keys, strict=True):
