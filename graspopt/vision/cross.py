@@ -47,7 +47,7 @@ import numpy as np
 from .._validate import as_count, as_real
 from ..errors import GraspError
 from .camera import Camera, as_pose, twisted_pose
-from .rays import first_hits_among, ray_caster
+from .rays import first_distances_among, first_hits_among, ray_caster
 from .sensor_errors import SensorErrors
 
 # Most rays simulated on each side of the crossing, per stripe (about one per image pixel).
@@ -127,17 +127,23 @@ def _invalid(reason: str, stripes=None, **known) -> CrossMeasurement:
     return CrossMeasurement(False, reason, nan3, nan3, np.nan, stripes=stripes or empty, **known)
 
 
+def _row_norms(x) -> np.ndarray:
+    """Euclidean norm of each row of ``x`` (k, 3), as ``np.linalg.norm(x, axis=1)`` computes it."""
+    return np.sqrt((x * x).sum(axis=1))
+
+
 def _rng(rng) -> np.random.Generator:
     return rng if isinstance(rng, np.random.Generator) else np.random.default_rng(rng)
 
 
-def _quadratic_fit(x, y, window):
+def _quadratic_fit(x, y, window, residuals: bool = True):
     """Least-squares ``y = e0 + e1 x + e2 x^2``.
 
-    Returns the coefficients ``[e0, e1, e2]``, the residuals (k,) and the diagonal of
-    ``(A^T A)^-1`` (the coefficient variances per unit residual variance). The normal equations
-    are formed from power sums of ``s = x / window`` (well conditioned) and inverted in closed form:
-    the arrays are small, so this is several times faster than generic linear algebra.
+    Returns the coefficients ``[e0, e1, e2]``, the residuals (k,) (None without ``residuals``) and
+    the diagonal of ``(A^T A)^-1`` (the coefficient variances per unit residual variance). The
+    normal equations are formed from power sums of ``s = x / window`` (well conditioned) and
+    inverted in closed form: the arrays are small, so this is several times faster than generic
+    linear algebra.
     """
     s = x / window
     s2 = s * s
@@ -150,7 +156,7 @@ def _quadratic_fit(x, y, window):
     e0 = (a00 * t0 + a01 * t1 + a02 * t2) / det
     e1 = (a01 * t0 + a11 * t1 + a12 * t2) / det
     e2 = (a02 * t0 + a12 * t1 + a22 * t2) / det
-    res = y - (e0 + e1 * s + e2 * s2)
+    res = y - (e0 + e1 * s + e2 * s2) if residuals else None
     return [e0, e1 / window, e2 / window**2], res, (a00 / det, a11 / det / window**2)
 
 
@@ -206,7 +212,7 @@ def _stripe_fit(u, w, sens, sigma, window, abs_tol, min_points, grazing):
     near = np.abs(u) <= window
     if why := too_few(u[near]):
         return why
-    c, _, _ = _quadratic_fit(u[near], w[near], window)
+    c, _, _ = _quadratic_fit(u[near], w[near], window, residuals=False)
     phi = math.atan(c[1])
     if abs(phi) > grazing:  # the incidence is at least this stripe's slope angle
         return (
@@ -227,7 +233,7 @@ def _stripe_fit(u, w, sens, sigma, window, abs_tol, min_points, grazing):
     slope = e[1] + 2.0 * e[2] * xi
     g = (cp * sens[:, 1, :] - sp * sens[:, 0, :]) - slope[:, None] * (cp * sens[:, 0, :] + sp * sens[:, 1, :])
     sigma2 = sigma**2 * np.einsum("ij,ij->i", g, g)
-    sigma_rms = math.sqrt(sigma2.mean())
+    sigma_rms = math.sqrt(sigma2.sum() / len(sigma2))  # the mean, without np.mean's dispatch
     if rms > 1.5 * sigma_rms + abs_tol or np.abs(res).max() > 5.0 * math.sqrt(sigma2.max()) + 3 * abs_tol:
         return f"edge: fit residual {rms * 1e6:.1f} um RMS, the noise explains {sigma_rms * 1e6:.1f} um"
     # The misfit beyond what the noise explains, less three standard deviations of the noise's own
@@ -267,21 +273,22 @@ def _cast(casters, origins, directions):
     return points, distance, source, normals
 
 
-def _estimate(pixels, sigma, which, k_centre, T_L, T_C, camera, gates):
+def _estimate(rays, sigma, which, k_centre, T_L, T_C, camera, gates):
     """Range and inward normal from stripe pixels, triangulated with the (believed) poses ``T_L, T_C``.
 
-    ``pixels`` (k, 2) with their noise ``sigma`` (k,) and stripe ``which`` (k,); the crossing point is
-    ``pixels[k_centre]`` (in stripe x) and again last (in stripe y).
+    ``rays`` (k, 3): the camera-frame rays of the pixels (:meth:`Camera.back_project`), with their
+    noise ``sigma`` (k,) and stripe ``which`` (k,), stripe x's points first; the crossing point is
+    ``rays[k_centre]`` (in stripe x) and again last (in stripe y).
 
     Returns ``(range, normal (3,), fits, stripes)`` or a reason string.
     """
     window, crease_tol, min_points, grazing, min_tri = gates
     o, R_L, c, R_C = T_L[:3, 3], T_L[:3, :3], T_C[:3, 3], T_C[:3, :3]
     ex, ey = R_L[:, 0], R_L[:, 1]
-    d = camera.back_project(pixels) @ R_C.T
+    d = rays @ R_C.T
     n_plane = np.where((which == 0)[:, None], ey, ex)  # stripe x: x-z plane, normal y_L
     nd = np.einsum("ij,ij->i", d, n_plane)
-    sin_tri = np.abs(nd) / np.linalg.norm(d, axis=1)
+    sin_tri = np.abs(nd) / _row_norms(d)
     if sin_tri[k_centre] < math.sin(min_tri):
         return (
             f"no_baseline: the camera sees the crossing within {math.degrees(min_tri):.1f} deg of a light "
@@ -289,8 +296,10 @@ def _estimate(pixels, sigma, which, k_centre, T_L, T_C, camera, gates):
         )
     keep = sin_tri >= math.sin(min_tri)
     keep[k_centre] = keep[-1] = True
-    d, nd, n_plane, which, sigma = d[keep], nd[keep], n_plane[keep], which[keep], sigma[keep]
-    k_centre = int(np.count_nonzero(keep[:k_centre]))
+    kept = np.flatnonzero(keep)
+    if len(kept) < len(keep):
+        d, nd, n_plane, which, sigma = d[keep], nd[keep], n_plane[keep], which[keep], sigma[keep]
+        k_centre = int(np.count_nonzero(keep[:k_centre]))
     scale = (n_plane @ (o - c)) / nd
     pts = c + scale[:, None] * d
     local = (pts - o) @ R_L
@@ -301,15 +310,14 @@ def _estimate(pixels, sigma, which, k_centre, T_L, T_C, camera, gates):
         dP = scale[:, None] * (a - d * ((n_plane @ a) / nd)[:, None])
         sens[:, :, j] = dP @ R_L
     stripes, fits, members = [], [], []
-    kept = np.flatnonzero(keep)
-    for k in (0, 1):
-        on = which == k
+    split = int(np.searchsorted(which, 1))  # stripe x's points come first
+    for k, on in enumerate((slice(0, split), slice(split, None))):
         stripes.append(pts[on])
         members.append(kept[on])
         fit = _stripe_fit(
             local[on, k],
             local[on, 2],
-            sens[on][:, [k, 2], :],
+            sens[on, [k, 2], :],
             sigma[on],
             window,
             crease_tol,
@@ -327,25 +335,27 @@ def _estimate(pixels, sigma, which, k_centre, T_L, T_C, camera, gates):
     m = np.array([-fits[0].slope, -fits[1].slope, 1.0])
     # Each fit's points, as indices into ``pixels``.
     selections = tuple(members[k][fits[k].used] for k in (0, 1))
-    normal = R_L @ (m / np.linalg.norm(m))
+    normal = R_L @ (m / math.sqrt(m @ m))
     return range_est, normal, fits, (weights / weights.sum(), tuple(stripes), selections)
 
 
-def _noise_covariance(fits, weights, m_local, R_L, surface: bool) -> np.ndarray:
-    """(4, 4) covariance of (range, normal) from the fits' own variances (noise or surface misfit)."""
-    if surface:
-        var_r = np.array([f.surface_var_range for f in fits])
-        var_s = np.array([f.surface_var_slope for f in fits])
-    else:
-        var_r = np.array([f.var_range for f in fits])
-        var_s = np.array([f.var_slope for f in fits])
-    n_local = m_local / np.linalg.norm(m_local)
+def _noise_covariances(fits, weights, m_local, R_L) -> dict:
+    """(4, 4) covariances of (range, normal) from the fits' own variances: ``"stripe"`` (the noise) and
+    ``"surface"`` (the misfit beyond it)."""
+    length = math.sqrt(m_local @ m_local)
+    n_local = m_local / length
     # d n / d(a1, b1) = -(I - n n^T) [e_x, e_y] / |m|, in the laser frame.
-    J = R_L @ (-(np.eye(3) - np.outer(n_local, n_local))[:, :2] / np.linalg.norm(m_local))
-    cov = np.zeros((4, 4))
-    cov[0, 0] = float(weights**2 @ var_r)
-    cov[1:, 1:] = J @ np.diag(var_s) @ J.T
-    return cov
+    J = R_L @ (-(np.eye(3) - np.outer(n_local, n_local))[:, :2] / length)
+    out = {}
+    for term, var_r, var_s in (
+        ("stripe", [f.var_range for f in fits], [f.var_slope for f in fits]),
+        ("surface", [f.surface_var_range for f in fits], [f.surface_var_slope for f in fits]),
+    ):
+        cov = np.zeros((4, 4))
+        cov[0, 0] = float(weights**2 @ np.array(var_r))
+        cov[1:, 1:] = J @ np.diag(var_s) @ J.T
+        out[term] = cov
+    return out
 
 
 def measure_cross(
@@ -477,25 +487,25 @@ def measure_cross(
     pixels, sigma, which, k_centre = seen
     # The crossing point belongs to both stripes: it is triangulated on each light plane (the two
     # agree only when the believed poses are the true ones).
-    pixels = np.vstack([pixels, pixels[k_centre]])
-    sigma, which = np.append(sigma, sigma[k_centre]), np.append(which, 1)
-    result = _estimate(pixels, sigma, which, k_centre, T_L, T_C, camera, gates)
+    again = slice(k_centre, k_centre + 1)
+    pixels, sigma, which = (
+        np.concatenate([pixels, pixels[again]]),
+        np.concatenate([sigma, sigma[again]]),
+        np.concatenate([which, [1]]),
+    )
+    rays = camera.back_project(pixels)
+    result = _estimate(rays, sigma, which, k_centre, T_L, T_C, camera, gates)
     if isinstance(result, str):
         return _invalid(result)
     range_est, normal, fits, (weights, stripes, selections) = result
     R_L, o, ez = T_L[:3, :3], T_L[:3, 3], T_L[:3, 2]
     m_local = np.array([-fits[0].slope, -fits[1].slope, 1.0])
-    budget = {
-        "stripe": _noise_covariance(fits, weights, m_local, R_L, surface=False),
-        "surface": _noise_covariance(fits, weights, m_local, R_L, surface=True),
-    }
+    budget = _noise_covariances(fits, weights, m_local, R_L)
     # The two stripes' ranges at the crossing must agree within what the errors explain (their
     # noise, their misfit and the pose errors, which move the two light planes differently).
     var_gap = sum(f.var_range + f.surface_var_range for f in fits)
     if any(columns is not None for columns in terms.values()):
-        J_L, J_C = _pose_jacobians(
-            caster, camera.back_project(pixels), which, T_L, T_C, fits, weights, selections
-        )
+        J_L, J_C = _pose_jacobians(caster, rays, which, T_L, T_C, fits, weights, selections)
         for name, columns in terms.items():
             if columns is not None:
                 J = J_L @ columns[0] + J_C @ columns[1]
@@ -510,9 +520,9 @@ def measure_cross(
     range_std = float(np.sqrt(covariance[0, 0]))
     angle_std = float(np.sqrt(max(np.trace(covariance[1:, 1:]), 0.0)))
     point = o + range_est * ez
-    incidence = float(np.arccos(np.clip(normal @ ez, -1.0, 1.0)))
-    line_of_sight = (point - T_C[:3, 3]) / np.linalg.norm(point - T_C[:3, 3])
-    view_angle = float(np.arccos(np.clip(normal @ line_of_sight, -1.0, 1.0)))
+    incidence = float(np.arccos(min(max(normal @ ez, -1.0), 1.0)))
+    sight = point - T_C[:3, 3]
+    view_angle = float(np.arccos(min(max(normal @ (sight / math.sqrt(sight @ sight)), -1.0), 1.0)))
     known = {
         "range_std": range_std,
         "angle_std": angle_std,
@@ -555,7 +565,7 @@ def _stripe_pixels(caster, blockers, T_L, T_C, camera, errors, window, fan_deg, 
     # the neighbourhood of the crossing is simulated (|lateral| <= 1.25 window, on surfaces up to
     # 75 deg steep), with about one ray per image pixel along the stripe (f rays per radian at a
     # camera distance close to the range) and at most 2 * MAX_RAYS_PER_SIDE + 1 rays per stripe.
-    _, r0, source, _ = _cast(scene, o[None], ez[None])
+    r0, source, _ = first_distances_among(scene, o[None], ez[None])
     r0 = float(r0[0])
     if not math.isfinite(r0):
         return "missed: the laser axis does not hit the object"
@@ -563,17 +573,18 @@ def _stripe_pixels(caster, blockers, T_L, T_C, camera, errors, window, fan_deg, 
         return "occluded: the laser beam is blocked by the hand before it reaches the object"
     reach = 1.25 * window
     half_tan = min(math.tan(math.radians(fan_deg)), reach / max(r0 - 3.75 * reach, 0.2 * r0))
-    per_side = int(np.clip(half_tan * max(camera.fx, camera.fy), 10, MAX_RAYS_PER_SIDE))
+    per_side = int(min(max(half_tan * max(camera.fx, camera.fy), 10), MAX_RAYS_PER_SIDE))
     n_rays = 2 * per_side + 1
     centre = per_side
     t = np.linspace(-half_tan, half_tan, n_rays)[:, None]
     dirs = np.concatenate([ez + t * ex, ez + t * ey])
-    dirs /= np.linalg.norm(dirs, axis=1, keepdims=True)
+    dirs /= _row_norms(dirs)[:, None]
     lit, _, _, lit_normals = _cast(scene, np.broadcast_to(o, dirs.shape).copy(), dirs)
     if not np.isfinite(lit[centre, 0]):
         return "missed: the crossing ray found no surface"
     stripe = np.repeat([0, 1], n_rays)
-    lateral = np.where(stripe == 0, (lit - o) @ ex, (lit - o) @ ey)  # NaN where a ray missed
+    from_laser = lit - o
+    lateral = np.where(stripe == 0, from_laser @ ex, from_laser @ ey)  # NaN where a ray missed
     with np.errstate(invalid="ignore"):
         cand = np.flatnonzero(np.abs(lateral) <= 1.25 * window)  # only the neighbourhood matters
     cand = cand[cand != n_rays + centre]  # the axis ray once, in stripe x
@@ -590,7 +601,7 @@ def _stripe_pixels(caster, blockers, T_L, T_C, camera, errors, window, fan_deg, 
 
     # 2. Visibility: in the image, in front of the camera, nothing in between.
     sight = lit[cand] - c
-    dist = np.linalg.norm(sight, axis=1)
+    dist = _row_norms(sight)
     pixels, depth = camera.project(sight @ R_C)
     in_view = camera.in_image(pixels) & (depth > 0)
     k_centre = int(np.searchsorted(cand, centre))
@@ -600,7 +611,7 @@ def _stripe_pixels(caster, blockers, T_L, T_C, camera, errors, window, fan_deg, 
     pixels, contrast = pixels[in_view], contrast[in_view]
     k_centre = int(np.searchsorted(cand, centre))
     sight /= dist[:, None]
-    _, first, source, _ = _cast(scene, np.broadcast_to(c, sight.shape).copy(), sight)
+    first, source, _ = first_distances_among(scene, np.broadcast_to(c, sight.shape), sight)
     seen = first >= dist - (1e-6 + 1e-5 * dist)
     if not seen[k_centre]:
         by = "the hand" if source[k_centre] > 0 else "the object"
@@ -637,13 +648,14 @@ def _pose_jacobians(caster, rays, which, T_L, T_C, fits, weights, selections):
 
     ``rays`` (k, 3): the camera-frame rays of the stripe pixels; ``which`` (k,) their stripe.
     """
-    # The unmoved poses, then the laser's 6 twists (camera unmoved), then the camera's 6.
-    moved_L = [twisted_pose(T_L, twist) for twist in _TWISTS]
-    moved_C = [twisted_pose(T_C, twist) for twist in _TWISTS]
-    T_Ls = np.array([T_L, *moved_L, *[T_L] * 6])
-    T_Cs = np.array([T_C, *[T_C] * 6, *moved_C])
-    n = len(T_Ls)
-    o, R_L, c, R_C = T_Ls[:, :3, 3], T_Ls[:, :3, :3], T_Cs[:, :3, 3], T_Cs[:, :3, :3]
+    # The unmoved poses, then the laser's 6 twists (camera unmoved), then the camera's 6: the twists'
+    # rotations are fixed, so each moved pose is one product (as :func:`twisted_pose` forms it).
+    n = 1 + 2 * len(_TWISTS)
+    R_L, o = np.broadcast_to(T_L[:3, :3], (n, 3, 3)).copy(), np.broadcast_to(T_L[:3, 3], (n, 3)).copy()
+    R_C, c = np.broadcast_to(T_C[:3, :3], (n, 3, 3)).copy(), np.broadcast_to(T_C[:3, 3], (n, 3)).copy()
+    R_L[1:7], R_C[7:] = _TWIST_ROTATIONS @ T_L[:3, :3], _TWIST_ROTATIONS @ T_C[:3, :3]
+    o[1:7] += _TWISTS[:, :3]
+    c[7:] += _TWISTS[:, :3]
     d = rays @ R_C.transpose(0, 2, 1)  # (n, k, 3) world-frame rays
     n_plane = np.where((which == 0)[None, :, None], R_L[:, None, :, 1], R_L[:, None, :, 0])
     scale = np.einsum("bki,bi->bk", n_plane, o - c) / np.einsum("bki,bki->bk", d, n_plane)
@@ -658,17 +670,17 @@ def _pose_jacobians(caster, rays, which, T_L, T_C, fits, weights, selections):
         xi, eta = cp * u + sp * w, cp * w - sp * u
         A = np.stack([np.ones_like(xi), xi, xi * xi], axis=2)  # (n, m, 3)
         normal_matrix, rhs = A.transpose(0, 2, 1) @ A, A.transpose(0, 2, 1) @ eta[..., None]
-        e = np.linalg.solve(normal_matrix, rhs)[..., 0]
+        e0, e1, e2 = np.linalg.solve(normal_matrix, rhs)[..., 0].T
         xi0 = np.zeros(n)
         for _ in range(4):
-            xi0 = (e[:, 0] + e[:, 1] * xi0 + e[:, 2] * xi0**2) * sp / cp
-        eta0 = e[:, 0] + e[:, 1] * xi0 + e[:, 2] * xi0**2
+            xi0 = (e0 + e1 * xi0 + e2 * xi0**2) * sp / cp
+        eta0 = e0 + e1 * xi0 + e2 * xi0**2
         ranges[:, k] = c0 + sp * xi0 + cp * eta0
-        slopes[:, k] = np.tan(phi + np.arctan(e[:, 1] + 2.0 * e[:, 2] * xi0))
+        slopes[:, k] = np.tan(phi + np.arctan(e1 + 2.0 * e2 * xi0))
     m = np.column_stack([-slopes, np.ones(n)])
-    normals = np.einsum("bij,bj->bi", R_L, m / np.linalg.norm(m, axis=1, keepdims=True))
+    normals = np.einsum("bij,bj->bi", R_L, m / _row_norms(m)[:, None])
     # The beam moves with the laser's twists only: 7 rays (the camera's rows share the first).
-    _, beam_range = caster.first_hits(o[:7], R_L[:7, :, 2])
+    _, beam_range = caster.first_distances(o[:7], R_L[:7, :, 2])
     true_range = np.concatenate([beam_range, np.repeat(beam_range[:1], 6)])
     error = np.column_stack([ranges @ weights - true_range, normals, ranges[:, 0] - ranges[:, 1]])  # (n, 5)
     J = ((error[1:] - error[0]) / _TWIST_STEPS[:, None]).T  # (5, 12)
@@ -680,6 +692,7 @@ def _pose_jacobians(caster, rays, which, T_L, T_C, fits, weights, selections):
 # round-off), as the 6 twists ``(6, 6)`` of one pose, and for the laser's and the camera's (12,).
 _TWISTS = np.diag([1e-6] * 3 + [1e-5] * 3)
 _TWIST_STEPS = np.tile(np.diag(_TWISTS), 2)
+_TWIST_ROTATIONS = np.array([twisted_pose(np.eye(4), twist)[:3, :3] for twist in _TWISTS])  # (6, 3, 3)
 
 
 def measure_with_hand(
