@@ -527,6 +527,31 @@ def test_aiming_on_the_paper_hand_measures_the_target(paper_hand):
     assert successes >= 2, reasons
 
 
+def test_sensing_calls_name_their_bad_input(paper_hand):
+    """The aiming's public calls reject a bad finger, target, points, mesh, error model or camera with
+    a GraspError that names it (not a KeyError or a broadcast error from deep inside)."""
+    from graspopt.vision import laser_reachable, measure_contact, point_finger
+
+    box = trimesh.creation.box(extents=(0.05, 0.05, 0.04))
+    q = paper_hand.neutral()
+    with pytest.raises(GraspError, match=r"unknown sensing finger 'thumb'; valid: \['eye', 'laser'\]"):
+        point_finger(paper_hand, q, "thumb", [0.0, 0.0, 0.1])
+    with pytest.raises(GraspError, match="target must have shape"):
+        point_finger(paper_hand, q, "laser", [0.0, 0.0])
+    with pytest.raises(GraspError, match=r"target\[0\] is not finite"):
+        point_finger(paper_hand, q, "laser", [np.nan, 0.0, 0.1])
+    with pytest.raises(GraspError, match=r"errors must be a graspopt\.vision\.SensorErrors, got int"):
+        measure_contact(paper_hand, [0.0, 0.0, 0.07], box, errors=1)
+    with pytest.raises(GraspError, match=r"camera must be a graspopt\.Camera, got str"):
+        measure_contact(paper_hand, [0.0, 0.0, 0.07], box, camera="wide")
+    with pytest.raises(GraspError, match="points must have shape"):
+        laser_reachable(paper_hand, box, [[0.0, 0.0]], [[0.0, 0.0, 1.0]])
+    with pytest.raises(GraspError, match="normals has 2 rows, expected 3"):
+        laser_reachable(paper_hand, box, np.zeros((3, 3)), np.zeros((2, 3)))
+    with pytest.raises(GraspError, match=r"mesh must be a trimesh\.Trimesh, got str"):
+        laser_reachable(paper_hand, "box", np.zeros((3, 3)), np.zeros((3, 3)))
+
+
 def test_aiming_fails_with_a_reason(paper_hand):
     q, ok, reason = aim_sensors(paper_hand, [0.0, 0.0, -0.3])  # far below the palm
     assert not ok and reason.startswith("unreachable")

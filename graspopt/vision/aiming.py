@@ -24,16 +24,16 @@ import weakref
 
 import numpy as np
 
-from .._validate import as_hand, as_real, as_vector
+from .._validate import as_hand, as_real, as_rows, as_vector
 from ..collision import sensing_clashes
 from ..errors import GraspError
 from ..ik import frame_pose_table, joint_grid, move_tip
 from ..proximity import closest_points
-from .camera import Camera
+from .camera import Camera, as_camera
 from .chain import sensor_chain
 from .cross import measure_cross, measure_with_hand, sensor_frames
 from .rays import ray_caster, rigid_original
-from .sensor_errors import SensorErrors
+from .sensor_errors import SensorErrors, as_sensor_errors
 
 
 def _axis_residual(hand, q, frame, dofs, target):
@@ -75,6 +75,9 @@ def point_finger(hand, q0, finger: str, target, n_starts: int = 4, tol: float = 
     float
         The smallest miss distance reached (metres), for the failure message.
     """
+    hand = as_hand(hand)
+    if finger not in hand.sensors:
+        raise GraspError(f"unknown sensing finger {finger!r}; valid: {sorted(hand.sensors)}")
     spec = hand.sensors[finger]
     dofs = np.asarray(hand.finger_dofs(finger))
     if hand.nq != hand.nv:
@@ -84,8 +87,8 @@ def point_finger(hand, q0, finger: str, target, n_starts: int = 4, tol: float = 
     # solution at +-pi is not lost at the bound.
     full_turn = hi - lo >= 2 * np.pi - 1e-9
     lo_solve, hi_solve = np.where(full_turn, -np.inf, lo), np.where(full_turn, np.inf, hi)
-    target = np.asarray(target, dtype=float)
-    q = np.array(q0, dtype=float)
+    target = as_vector(target, "target", 3)
+    q = np.array(hand.check_q(q0), dtype=float)
 
     def with_joints(theta):
         qq = q.copy()
@@ -437,8 +440,8 @@ def aimings(
     (by its joint values), the target's normal, each laser posture's view scores.
     """
     memo = {} if _memo is None else _memo
-    camera = Camera.default() if camera is None else camera
-    errors = SensorErrors() if errors is None else errors
+    camera = as_camera(camera)
+    errors = as_sensor_errors(errors, SensorErrors())
     min_range = _HOUSING_STANDOFF if min_range is None else min_range
     target = as_vector(target, "target", 3)
     laser_frame, camera_frame = sensor_frames(hand)
@@ -566,7 +569,7 @@ def measure_contact(
         ``""`` on success; else the last failure (aiming's, or the measurement's).
     """
     q0 = hand.neutral() if q0 is None else hand.check_q(q0)
-    errors = SensorErrors() if errors is None else errors
+    errors = as_sensor_errors(errors, SensorErrors())
     standoff = aim_options.pop("standoff", 0.02)
     why, tried, memo = "", 0, {}
     # A grasping fingertip backed off into the beam or the view is backed off further, once (what
@@ -820,8 +823,10 @@ def laser_reachable(
     -------
     (n,) bool
     """
-    points = np.asarray(points, dtype=float)
-    normals = np.asarray(normals, dtype=float)
+    if not hasattr(mesh, "ray"):
+        raise GraspError(f"mesh must be a trimesh.Trimesh, got {type(mesh).__name__}")
+    points = as_rows(points, "points")
+    normals = as_rows(normals, "normals", len(points))
     min_range = max(min_range, _HOUSING_STANDOFF)
     laser_frame, _ = sensor_frames(hand)
     origins, axes = _grid_beams(hand, laser_frame, np.asarray(hand.finger_dofs("laser")), grid)

@@ -177,6 +177,16 @@ class Camera:
             )
 
 
+def as_camera(camera) -> Camera:
+    """``camera``, or :meth:`Camera.default` when it is None; a :class:`GraspError` when it is not a
+    :class:`Camera`."""
+    if camera is None:
+        return Camera.default()
+    if not isinstance(camera, Camera):
+        raise GraspError(f"camera must be a graspopt.Camera, got {type(camera).__name__}")
+    return camera
+
+
 def rig_poses(target, direction, distance: float, baseline: float, roll: float = 0.0):
     """Laser and camera poses of a free-standing cross-laser rig aimed at ``target``.
 

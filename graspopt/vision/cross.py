@@ -46,9 +46,9 @@ import numpy as np
 
 from .._validate import as_count, as_real
 from ..errors import GraspError
-from .camera import Camera, as_pose, twisted_pose
+from .camera import Camera, as_camera, as_pose, twisted_pose
 from .rays import first_distances_among, first_hits_among, ray_caster
-from .sensor_errors import SensorErrors
+from .sensor_errors import SensorErrors, as_sensor_errors
 
 # Most rays simulated on each side of the crossing, per stripe (about one per image pixel).
 MAX_RAYS_PER_SIDE = 60
@@ -447,13 +447,8 @@ def measure_cross(
     caster = ray_caster(mesh)
     T_L = as_pose(laser_pose, "laser_pose")
     T_C = as_pose(camera_pose, "camera_pose")
-    camera = Camera.default() if camera is None else camera
-    if not isinstance(camera, Camera):
-        raise GraspError(f"camera must be a graspopt.Camera, got {type(camera).__name__}")
-    if errors is None:
-        errors = SensorErrors.exact()
-    if not isinstance(errors, SensorErrors):
-        raise GraspError(f"errors must be a graspopt.vision.SensorErrors, got {type(errors).__name__}")
+    camera = as_camera(camera)
+    errors = as_sensor_errors(errors, SensorErrors.exact())
     if noise_px is not None:
         errors = replace(errors, stripe_px=as_real(noise_px, "noise_px", low=0.0))
     as_real(window, "window", low=0.0, low_open=True)

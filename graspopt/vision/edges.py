@@ -35,10 +35,10 @@ import numpy as np
 
 from .._validate import as_count, as_real
 from ..errors import GraspError
-from .camera import Camera, as_pose, twisted_pose
+from .camera import Camera, as_camera, as_pose, twisted_pose
 from .cross import actual_sensor_poses, sensor_frames
 from .rays import first_hits_among, ray_caster
-from .sensor_errors import SensorErrors
+from .sensor_errors import SensorErrors, as_sensor_errors
 
 # Most rays per side of the crossing in each light plane's fan.
 _MAX_FAN_RAYS = 1000
@@ -139,12 +139,8 @@ def stripe_ends(
 
 def _checked_options(camera, errors, fan_deg, crease_deg, min_triangulation_deg):
     """:func:`stripe_ends`'s camera and error model (defaults filled in), its angles checked."""
-    camera = Camera.default() if camera is None else camera
-    if not isinstance(camera, Camera):
-        raise GraspError(f"camera must be a graspopt.Camera, got {type(camera).__name__}")
-    errors = SensorErrors.exact() if errors is None else errors
-    if not isinstance(errors, SensorErrors):
-        raise GraspError(f"errors must be a graspopt.vision.SensorErrors, got {type(errors).__name__}")
+    camera = as_camera(camera)
+    errors = as_sensor_errors(errors, SensorErrors.exact())
     if not (0 < as_real(fan_deg, "fan_deg") < 60):
         raise GraspError(f"fan_deg must be in (0, 60), got {fan_deg!r}")
     as_real(crease_deg, "crease_deg", low=0.0, high=180.0)

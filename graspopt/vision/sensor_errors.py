@@ -114,3 +114,13 @@ class SensorErrors:
             if term not in terms:
                 changes.update(off[term])
         return replace(self, **changes)
+
+
+def as_sensor_errors(errors, default: SensorErrors) -> SensorErrors:
+    """``errors``, or ``default`` when it is None; a :class:`GraspError` when it is not a
+    :class:`SensorErrors`."""
+    if errors is None:
+        return default
+    if not isinstance(errors, SensorErrors):
+        raise GraspError(f"errors must be a graspopt.vision.SensorErrors, got {type(errors).__name__}")
+    return errors
