@@ -255,7 +255,9 @@ def load_object(name: str, **kwargs):
 
 def check_mesh(mesh, name: str = "mesh") -> None:
     """Raise :class:`GraspError` on an empty mesh, warn when it is not watertight."""
-    if mesh is None or len(getattr(mesh, "faces", ())) == 0 or len(getattr(mesh, "vertices", ())) == 0:
+    if not (hasattr(mesh, "faces") and hasattr(mesh, "vertices")):
+        raise GraspError(f"{name} must be a trimesh.Trimesh, got {type(mesh).__name__}")
+    if len(mesh.faces) == 0 or len(mesh.vertices) == 0:
         raise GraspError(f"{name}: the mesh is empty (no faces)")
     if not np.all(np.isfinite(mesh.vertices)):
         raise GraspError(f"{name}: the mesh has non-finite vertices")

@@ -456,6 +456,8 @@ def test_estimate_pose_bad_input():
         estimate_pose(box, np.zeros((3, 3)))
     with pytest.raises(GraspError, match="normals"):
         estimate_pose(box, np.zeros((8, 3)), normals=np.zeros((7, 3)))
+    with pytest.raises(GraspError, match=r"mesh must be a trimesh\.Trimesh, got str"):
+        estimate_pose("box", np.zeros((8, 3)))
 
 
 # ----------------------------------------------------------------------------- paper hand
@@ -528,8 +530,9 @@ def test_aiming_on_the_paper_hand_measures_the_target(paper_hand):
 
 
 def test_sensing_calls_name_their_bad_input(paper_hand):
-    """The aiming's public calls reject a bad finger, target, points, mesh, error model or camera with
-    a GraspError that names it (not a KeyError or a broadcast error from deep inside)."""
+    """The aiming's and the scan's public calls reject a bad finger, target, points, mesh, joint
+    values, error model or camera with a GraspError that names it (not a KeyError or a broadcast
+    error from deep inside)."""
     from graspopt.vision import laser_reachable, measure_contact, point_finger
 
     box = trimesh.creation.box(extents=(0.05, 0.05, 0.04))
@@ -550,6 +553,12 @@ def test_sensing_calls_name_their_bad_input(paper_hand):
         laser_reachable(paper_hand, box, np.zeros((3, 3)), np.zeros((2, 3)))
     with pytest.raises(GraspError, match=r"mesh must be a trimesh\.Trimesh, got str"):
         laser_reachable(paper_hand, "box", np.zeros((3, 3)), np.zeros((3, 3)))
+    with pytest.raises(GraspError, match=r"ring_angles must be a \(k,\) array of numbers, got str"):
+        scan_with_hand(paper_hand, box, ring_angles="all")
+    with pytest.raises(GraspError, match=r"bends\[0\] is not finite"):
+        scan_with_hand(paper_hand, box, bends=[np.nan])
+    with pytest.raises(GraspError, match=r"errors must be a graspopt\.vision\.SensorErrors, got int"):
+        scan_with_hand(paper_hand, box, errors=1)
 
 
 def test_aiming_fails_with_a_reason(paper_hand):

@@ -734,7 +734,7 @@ def measure_with_hand(
     from .occlusion import hand_occluders
 
     laser_frame, camera_frame = sensor_frames(hand)
-    errors = SensorErrors() if errors is None else errors
+    errors = as_sensor_errors(errors, SensorErrors())
     gen = _rng(rng)
     q = hand.check_q(q)
     T_L, T_C = hand.frame_pose(q, laser_frame), hand.frame_pose(q, camera_frame)

@@ -28,7 +28,7 @@ from .._validate import as_count, as_flag, as_float_array, as_hand, as_real, as_
 from ..collision import sensing_clashes
 from ..errors import GraspError
 from ..objects import check_mesh
-from .camera import Camera, as_pose, look_at
+from .camera import Camera, as_camera, as_pose, look_at
 from .cross import CrossMeasurement, measure_cross
 from .edges import crease_segments, nearest_on_segments, stripe_ends_with_hand
 
@@ -355,7 +355,7 @@ def scan_with_hand(
     from .cross import measure_with_hand, sensor_frames
     from .rays import ray_caster
 
-    camera = Camera.default() if camera is None else camera
+    camera = as_camera(camera)
     q0 = hand.neutral() if q0 is None else hand.check_q(q0)
     gen = np.random.default_rng(rng) if not isinstance(rng, np.random.Generator) else rng
     laser_dofs, eye_dofs = np.asarray(hand.finger_dofs("laser")), np.asarray(hand.finger_dofs("eye"))
@@ -365,6 +365,7 @@ def scan_with_hand(
         ring_angles = np.linspace(lo[0], hi[0], 24, endpoint=not full_turn)
     if bends is None:  # around the bend at which the laser looks at the grasp region
         bends = np.clip(hand.neutral()[laser_dofs[1]] + np.linspace(-0.3, 0.9, 7), lo[1], hi[1])
+    ring_angles, bends = as_vector(ring_angles, "ring_angles"), as_vector(bends, "bends")
     laser_frame, camera_frame = sensor_frames(hand)
     caster = ray_caster(mesh)
     eye_values, eye_poses = grid_poses(hand, camera_frame, eye_dofs, (72, 19))
