@@ -533,7 +533,7 @@ def test_sensing_calls_name_their_bad_input(paper_hand):
     """The aiming's and the scan's public calls reject a bad finger, target, points, mesh, joint
     values, error model or camera with a GraspError that names it (not a KeyError or a broadcast
     error from deep inside)."""
-    from graspopt.vision import laser_reachable, measure_contact, point_finger
+    from graspopt.vision import laser_reachable, measure_contact, measure_posture, point_finger
 
     box = trimesh.creation.box(extents=(0.05, 0.05, 0.04))
     q = paper_hand.neutral()
@@ -559,6 +559,8 @@ def test_sensing_calls_name_their_bad_input(paper_hand):
         scan_with_hand(paper_hand, box, bends=[np.nan])
     with pytest.raises(GraspError, match=r"errors must be a graspopt\.vision\.SensorErrors, got int"):
         scan_with_hand(paper_hand, box, errors=1)
+    with pytest.raises(GraspError, match=r"grasp must be a graspopt\.Grasp .*, got str"):
+        measure_posture(paper_hand, box, "best")
 
 
 def test_aiming_fails_with_a_reason(paper_hand):

@@ -544,9 +544,13 @@ def measure_posture(
     edges = as_flag(edges, "edges")
     mass = as_real(mass, "mass", low=0.0, low_open=True)
     gravity = as_vector(gravity, "gravity", 3)
-    planned = as_pose(getattr(grasp, "object_pose", None), "grasp.object_pose")
-    hand.check_q(getattr(grasp, "q", None), within_limits=True, name="grasp.q")
-    if not hasattr(getattr(grasp, "contacts", None), "points"):
+    if not all(hasattr(grasp, field) for field in ("object_pose", "q", "contacts")):
+        raise GraspError(
+            f"grasp must be a graspopt.Grasp (an entry of graspopt.plan's result), got {type(grasp).__name__}"
+        )
+    planned = as_pose(grasp.object_pose, "grasp.object_pose")
+    hand.check_q(grasp.q, within_limits=True, name="grasp.q")
+    if not hasattr(grasp.contacts, "points"):
         raise GraspError("grasp.contacts must be the grasp's graspopt.Contacts")
     true_pose = planned if object_pose is None else as_pose(object_pose, "object_pose")
     held = mesh.copy()
