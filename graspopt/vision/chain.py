@@ -108,7 +108,6 @@ class SensorChain:
         )
         return e, de.transpose(0, 2, 1), along
 
-
     @property
     def pan_tilt(self) -> bool:
         """Whether the chain is a pan-tilt: two joints, the frame's ``+z`` axis perpendicular to the
