@@ -804,7 +804,7 @@ def sphere_grasp(paper_hand):
         ({"mesh": None}, "mesh"),
         ({"mass": "1"}, "mass"),
         ({"gravity": [0, 0]}, "gravity"),
-        ({"grasp": None}, "grasp.object_pose"),
+        ({"grasp": None}, "grasp must be a graspopt.Grasp"),
     ],
 )
 def test_measure_posture_rejects_bad_arguments(paper_hand, sphere_grasp, change, field):

@@ -299,6 +299,18 @@ def ring_scan(
     return out
 
 
+def _laser_grid(hand, laser_dofs, ring_angles, bends):
+    """:func:`scan_with_hand`'s laser ring angles and bends ``(k,)`` each: the given ones checked, else
+    24 ring angles over the ring's range and 7 bends around the one at which the laser looks at the
+    grasp region."""
+    lo, hi = np.asarray(hand.lower)[laser_dofs], np.asarray(hand.upper)[laser_dofs]
+    if ring_angles is None:
+        ring_angles = np.linspace(lo[0], hi[0], 24, endpoint=not hi[0] - lo[0] >= 2 * np.pi - 1e-9)
+    if bends is None:
+        bends = np.clip(hand.neutral()[laser_dofs[1]] + np.linspace(-0.3, 0.9, 7), lo[1], hi[1])
+    return as_vector(ring_angles, "ring_angles"), as_vector(bends, "bends")
+
+
 def scan_with_hand(
     hand,
     mesh,
@@ -359,13 +371,7 @@ def scan_with_hand(
     q0 = hand.neutral() if q0 is None else hand.check_q(q0)
     gen = np.random.default_rng(rng) if not isinstance(rng, np.random.Generator) else rng
     laser_dofs, eye_dofs = np.asarray(hand.finger_dofs("laser")), np.asarray(hand.finger_dofs("eye"))
-    lo, hi = np.asarray(hand.lower)[laser_dofs], np.asarray(hand.upper)[laser_dofs]
-    full_turn = hi[0] - lo[0] >= 2 * np.pi - 1e-9
-    if ring_angles is None:
-        ring_angles = np.linspace(lo[0], hi[0], 24, endpoint=not full_turn)
-    if bends is None:  # around the bend at which the laser looks at the grasp region
-        bends = np.clip(hand.neutral()[laser_dofs[1]] + np.linspace(-0.3, 0.9, 7), lo[1], hi[1])
-    ring_angles, bends = as_vector(ring_angles, "ring_angles"), as_vector(bends, "bends")
+    ring_angles, bends = _laser_grid(hand, laser_dofs, ring_angles, bends)
     laser_frame, camera_frame = sensor_frames(hand)
     caster = ray_caster(mesh)
     eye_values, eye_poses = grid_poses(hand, camera_frame, eye_dofs, (72, 19))
@@ -477,6 +483,19 @@ def _place_eye(hand, q, eye_dofs, eye_values, score, max_tries: int = 12) -> boo
     return False
 
 
+def _planned_pose(hand, grasp) -> np.ndarray:
+    """The object's planned pose ``(4, 4)`` of a planner's ``grasp``, its ``q`` and contacts checked."""
+    if not all(hasattr(grasp, field) for field in ("object_pose", "q", "contacts")):
+        raise GraspError(
+            f"grasp must be a graspopt.Grasp (an entry of graspopt.plan's result), got {type(grasp).__name__}"
+        )
+    planned = as_pose(grasp.object_pose, "grasp.object_pose")
+    hand.check_q(grasp.q, within_limits=True, name="grasp.q")
+    if not hasattr(grasp.contacts, "points"):
+        raise GraspError("grasp.contacts must be the grasp's graspopt.Contacts")
+    return planned
+
+
 def measure_posture(
     hand,
     mesh,
@@ -544,14 +563,7 @@ def measure_posture(
     edges = as_flag(edges, "edges")
     mass = as_real(mass, "mass", low=0.0, low_open=True)
     gravity = as_vector(gravity, "gravity", 3)
-    if not all(hasattr(grasp, field) for field in ("object_pose", "q", "contacts")):
-        raise GraspError(
-            f"grasp must be a graspopt.Grasp (an entry of graspopt.plan's result), got {type(grasp).__name__}"
-        )
-    planned = as_pose(grasp.object_pose, "grasp.object_pose")
-    hand.check_q(grasp.q, within_limits=True, name="grasp.q")
-    if not hasattr(grasp.contacts, "points"):
-        raise GraspError("grasp.contacts must be the grasp's graspopt.Contacts")
+    planned = _planned_pose(hand, grasp)
     true_pose = planned if object_pose is None else as_pose(object_pose, "object_pose")
     held = mesh.copy()
     held.apply_transform(true_pose)
