@@ -12,11 +12,11 @@ The planner and the benchmark's test set both judge a hand configuration with th
 
 from __future__ import annotations
 
-import threading
 import weakref
 
 import numpy as np
 
+from .hand import thread_data
 from .proximity import closest_points
 
 __all__ = [
@@ -26,6 +26,7 @@ __all__ = [
     "carried_geometries",
     "fingertip_geometries",
     "min_tip_gap",
+    "moving_q",
     "object_geometry",
     "sensing_clashes",
     "tip_penetration",
@@ -260,7 +261,7 @@ def sensing_clashes(hand, q, sensor: str, other_sensors: bool = True) -> list[st
     if not len(side.own_pair):
         return []
     q = np.asarray(q, dtype=float)
-    geoms, (kinematics, data) = clearance.geometries, clearance.workspace()
+    geoms, (kinematics, data) = clearance.geometries, thread_data(hand)
     pin.updateGeometryPlacements(hand.model, kinematics, hand.collision_model, data, q)
     own = clearance.posed(data, side.own)
     key = q[side.other_q].tobytes()
@@ -287,6 +288,20 @@ def sensing_clashes(hand, q, sensor: str, other_sensors: bool = True) -> list[st
         ):
             hits.append(f"{geoms[side.own[a]].name}/{geoms[side.other[b]].name}")
     return hits
+
+
+def moving_q(hand, geometries) -> np.ndarray:
+    """The q-indices ``(k,) int`` of the joints that move any of ``geometries`` (indices into
+    ``hand.collision_model``'s geometries): each one's parent joint and the joints it hangs from."""
+    model, objects, joints = hand.model, hand.collision_model.geometryObjects, set()
+    for i in geometries:
+        joint = int(objects[int(i)].parentJoint)
+        while joint > 0:
+            joints.add(joint)
+            joint = int(model.parents[joint])
+    return np.array(
+        sorted(k for j in joints for k in range(model.idx_qs[j], model.idx_qs[j] + model.nqs[j])), dtype=int
+    )
 
 
 class _Posed:
@@ -323,28 +338,19 @@ class _ClearanceSide:
         self.other, other_pair = np.unique(pairs[:, 1], return_inverse=True)
         self.own_pair, self.other_pair = own_pair.reshape(-1), other_pair.reshape(-1)
         self.radius_sums = radii[pairs[:, 0]] + radii[pairs[:, 1]]
-        model, geoms = hand.model, hand.collision_model.geometryObjects if len(pairs) else []
-        joints = set()
-        for i in self.other:
-            joint = int(geoms[int(i)].parentJoint)
-            while joint > 0:
-                joints.add(joint)
-                joint = int(model.parents[joint])
-        self.other_q = np.array(
-            sorted(k for j in joints for k in range(model.idx_qs[j], model.idx_qs[j] + model.nqs[j])),
-            dtype=int,
-        )
+        self.other_q = moving_q(hand, self.other) if len(pairs) else np.zeros(0, dtype=int)
         self.posed_others: dict = {}
 
 
 class _Clearance:
     """Per hand: each sensing finger's (own geometry, other finger's geometry) pairs, with and
     without the other sensing fingers (:class:`_ClearanceSide`), and every geometry's bounding
-    sphere (centre in its own frame, radius)."""
+    sphere (centre in its own frame, radius). Placed with this thread's
+    :func:`graspopt.hand.thread_data`."""
 
     def __init__(self, hand):
         geoms = [] if hand.collision_model is None else list(hand.collision_model.geometryObjects)
-        self.hand_ref, self.geometries, self._local = weakref.ref(hand), geoms, threading.local()
+        self.geometries = geoms
         self.centres, self.radii = np.zeros((len(geoms), 3)), np.zeros(len(geoms))
         for k, g in enumerate(geoms):
             g.geometry.computeLocalAABB()
@@ -364,13 +370,6 @@ class _Clearance:
         """Geometries ``indices`` ``(g,)`` as placed by ``data`` (Pinocchio geometry data)."""
         placements = np.array([data.oMg[int(i)].homogeneous for i in indices])
         return _Posed(placements, self.centres[indices])
-
-    def workspace(self):
-        """This thread's Pinocchio data and geometry data for the hand (made once per thread)."""
-        if not hasattr(self._local, "data"):
-            hand = self.hand_ref()
-            self._local.data = (hand.model.createData(), hand.collision_model.createData())
-        return self._local.data
 
 
 _CLEARANCES: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()

@@ -34,6 +34,7 @@ import functools
 import math
 import threading
 import warnings
+import weakref
 import xml.etree.ElementTree as ET
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
@@ -758,6 +759,26 @@ class Hand:
             f"Hand({self.name!r}, nq={self.nq}, fingers={self.grasping_fingers}, "
             f"sensors={tuple(self.sensors)})"
         )
+
+
+def thread_data(hand):
+    """This thread's own Pinocchio data and geometry data (None without a collision model) for
+    ``hand``'s models, made once per hand and thread.
+
+    For the hot loops that call Pinocchio directly instead of through the hand's locked queries
+    (``move_tip``, the occluders, the sensing-finger clearance): each sets the kinematics from its
+    own ``q`` before it reads them, so they share one pair per thread.
+    """
+    local = _THREAD_DATA.get(hand)
+    if local is None:
+        local = _THREAD_DATA.setdefault(hand, threading.local())
+    if not hasattr(local, "data"):
+        geometry = hand.collision_model
+        local.data = (hand.model.createData(), None if geometry is None else geometry.createData())
+    return local.data
+
+
+_THREAD_DATA: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 
 
 # Names that moved to graspopt.hands (the hand builders); resolved on access, deprecated.

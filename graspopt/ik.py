@@ -20,7 +20,6 @@ sensor aiming backs the fingertips off the object.
 from __future__ import annotations
 
 import math
-import threading
 import weakref
 from typing import NamedTuple
 
@@ -28,6 +27,7 @@ import numpy as np
 
 from ._validate import as_count, as_hand, as_real, as_vector, unit_rows
 from .errors import GraspError, SolverError
+from .hand import thread_data
 from .workspace import fingertip_samples, sample_configurations
 
 __all__ = [
@@ -254,7 +254,7 @@ def move_tip(hand, q, finger: str, goal, tol: float = 1e-3, iterations: int = 15
         raise GraspError(f"finger must be a grasping finger, one of {hand.grasping_fingers}; got {finger!r}")
     q = hand.check_q(q)  # a copy
     goal = as_vector(goal, "goal", 3)
-    model, data = hand.model, _kinematics_data(hand)
+    model, data = hand.model, thread_data(hand)[0]
     dofs, frame_id, lo, hi = _finger_chain(hand, finger)
     lwa = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
     # Pinocchio and LAPACK called directly: the hand's queries and np.linalg.solve cost ten times
@@ -282,16 +282,6 @@ def move_tip(hand, q, finger: str, goal, tol: float = 1e-3, iterations: int = 15
     return q if error @ error <= tol**2 else None
 
 
-def _kinematics_data(hand):
-    """This thread's Pinocchio data for ``hand``'s model (made once per hand and thread)."""
-    local = _KINEMATICS.get(hand)
-    if local is None:
-        local = _KINEMATICS[hand] = threading.local()
-    if not hasattr(local, "data"):
-        local.data = hand.model.createData()
-    return local.data
-
-
 def _finger_chain(hand, finger: str):
     """A grasping finger's v-indices ``(k,) int``, tip frame id and joint limits ``(k,)`` each, cached."""
     chains = _CHAINS.get(hand)
@@ -304,7 +294,6 @@ def _finger_chain(hand, finger: str):
     return chains[finger]
 
 
-_KINEMATICS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 _CHAINS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 
 # The damping term's identity, made once (read only).

@@ -516,3 +516,32 @@ def test_every_frame_pose_is_pinocchios(name):
         np.testing.assert_allclose(hand.frame_pose(q, frame.name), expected, atol=1e-12)
     with pytest.raises(GraspError, match="unknown frame"):
         hand.frame_pose(q, "no_such_frame")
+
+
+def test_thread_data_is_one_pair_per_thread(paper):
+    """thread_data gives a thread the same Pinocchio and geometry data on every call, and another
+    thread its own pair."""
+    import threading
+
+    from graspopt.hand import thread_data
+
+    data, geometry = thread_data(paper)
+    assert thread_data(paper)[0] is data and thread_data(paper)[1] is geometry
+    assert isinstance(data, pin.Data) and isinstance(geometry, pin.GeometryData)
+    other = []
+    worker = threading.Thread(target=lambda: other.append(thread_data(paper)))
+    worker.start()
+    worker.join()
+    assert other[0][0] is not data and other[0][1] is not geometry
+
+
+def test_moving_q_are_the_joints_above_the_geometries(paper):
+    """The q-indices that move a finger's geometries are that finger's joints (the paper hand's
+    fingers hang from the palm, and each q-index is one revolute joint)."""
+    from graspopt.collision import carried_geometries, moving_q
+
+    geoms = list(paper.collision_model.geometryObjects)
+    for name, spec in {**paper.fingers, **paper.sensors}.items():
+        owned = sorted(carried_geometries(paper, geoms, spec))
+        assert owned
+        np.testing.assert_array_equal(moving_q(paper, owned), np.sort(paper.finger_dofs(name)))

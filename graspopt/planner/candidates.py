@@ -151,23 +151,29 @@ def reach_tiers(ws, hand, points, normals) -> Surface:
     the rim of the finger's workspace (:meth:`Workspace.at_rim`), where IK often fails, are marked
     (:func:`_mark_rim`).
     """
-    reach_tol = max(1.0 * ws.spacing, 0.002)
-    shape = (len(ws.fingers), len(points))
-    tiers = np.full(shape, UNREACHABLE)
-    nearest = np.zeros(shape, dtype=int)
-    alignment = np.full(shape, -1.0)
-    rim = np.zeros(shape, dtype=bool)
-    for i, name in enumerate(ws.fingers):
-        targets = points - hand.fingers[name].tip_radius * normals
-        reached, nearest[i] = ws.reach(i, targets, reach_tol)
-        alignment[i, reached] = np.einsum("ij,ij->i", ws.approach[i][nearest[i, reached]], normals[reached])
-        front = reached & (alignment[i] >= _FRONT_COSINE)
-        facing = front & (normals @ ws.inward[i] >= _FACING_COSINE)
-        tiers[i, reached] = REACHABLE
-        tiers[i, front] = FRONT
-        tiers[i, facing] = FACING
-    surface = Surface(points, normals, tiers, nearest, alignment, rim)
+    surface = _unreached(ws, points, normals)
+    asked = np.ones(surface.tiers.shape, dtype=bool)
+    _reach_some(ws, _fingertip_targets(ws, hand, points, normals), surface, asked, _faces_inward(ws, normals))
     return _mark_rim(ws, hand, surface)
+
+
+def _unreached(ws, points, normals) -> Surface:
+    """A :class:`Surface` of ``points`` and ``normals`` ``(n, 3)`` that no finger reaches yet."""
+    shape = (len(ws.fingers), len(points))
+    return Surface(
+        points,
+        normals,
+        np.full(shape, UNREACHABLE),
+        np.zeros(shape, dtype=int),
+        np.full(shape, -1.0),
+        np.zeros(shape, dtype=bool),
+    )
+
+
+def _faces_inward(ws, normals) -> np.ndarray:
+    """``(n_fingers, n) bool``: whether each contact's normal is within the facing cone of each
+    finger's inward direction (``normal . inward >= _FACING_COSINE``)."""
+    return np.array([normals @ ws.inward[i] >= _FACING_COSINE for i in range(len(ws.fingers))])
 
 
 def _mark_rim(ws, hand, surface: Surface) -> Surface:
@@ -287,18 +293,9 @@ def _lit_surface(mesh, pose, ws, hand, n_surface, rng, placed) -> Surface:
     """
     rounds, targets, asked = [], [], []
     for _ in range(_SURFACE_ROUNDS):
-        points, normals = _surface_points(mesh, pose, n_surface, rng)
-        shape = (len(ws.fingers), len(points))
-        surface = Surface(
-            points,
-            normals,
-            np.full(shape, UNREACHABLE),
-            np.zeros(shape, dtype=int),
-            np.full(shape, -1.0),
-            np.zeros(shape, dtype=bool),
-        )
-        targets.append(_fingertip_targets(ws, hand, points, normals))
-        inward = np.array([normals @ ws.inward[i] >= _FACING_COSINE for i in range(len(ws.fingers))])
+        surface = _unreached(ws, *_surface_points(mesh, pose, n_surface, rng))
+        targets.append(_fingertip_targets(ws, hand, surface.points, surface.normals))
+        inward = _faces_inward(ws, surface.normals)
         _reach_some(ws, targets[-1], surface, inward, inward)
         faced = (surface.tiers == FACING).any(axis=0)
         _reach_some(ws, targets[-1], surface, faced & ~inward, inward)

@@ -22,6 +22,7 @@ import numpy as np
 from ..collision import (
     TIP_PENETRATION_TOL,
     CollisionChecker,
+    moving_q,
     object_geometry,
     sensing_clashes,
     tip_penetration,
@@ -198,7 +199,7 @@ def _links_in_object(checker: CollisionChecker, q, geometries) -> tuple[str, ...
     key = frozenset(geometries)
     entry = per_checker.get(key)
     if entry is None:
-        entry = per_checker[key] = (_moving_q(checker.hand, checker.geom_model, key), {})
+        entry = per_checker[key] = (moving_q(checker.hand, key), {})
     moving, verdicts = entry
     values = q[moving].tobytes()
     hits = verdicts.get(values)
@@ -207,19 +208,6 @@ def _links_in_object(checker: CollisionChecker, q, geometries) -> tuple[str, ...
             verdicts.clear()
         hits = verdicts[values] = tuple(checker.colliding_links(q, only=geometries))
     return hits
-
-
-def _moving_q(hand, geom_model, geometries) -> np.ndarray:
-    """The q-indices ``(k,) int`` of the joints that move any of ``geometries`` (their supports)."""
-    model, joints = hand.model, set()
-    for i in geometries:
-        joint = int(geom_model.geometryObjects[i].parentJoint)
-        while joint > 0:
-            joints.add(joint)
-            joint = int(model.parents[joint])
-    return np.array(
-        sorted(k for j in joints for k in range(model.idx_qs[j], model.idx_qs[j] + model.nqs[j])), dtype=int
-    )
 
 
 _OBJECT_HITS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()

@@ -10,13 +10,13 @@ over the grasp, their heads hold the devices the rays start from, and they move 
 
 from __future__ import annotations
 
-import threading
 import weakref
 
 import numpy as np
 
 from .._validate import as_hand
 from ..errors import GraspError
+from ..hand import thread_data
 
 _LOCAL_MESHES: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 _POSED: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
@@ -68,19 +68,6 @@ def _local_meshes(hand):
     return cached
 
 
-def _workspace(hand):
-    """This thread's Pinocchio data and geometry data for ``hand`` (made once per hand and thread)."""
-    local = _WORKSPACES.get(hand)
-    if local is None:
-        local = _WORKSPACES[hand] = threading.local()
-    if not hasattr(local, "data"):
-        local.data = (hand.model.createData(), hand.collision_model.createData())
-    return local.data
-
-
-_WORKSPACES: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
-
-
 def _sensing_joints(hand) -> set[int]:
     """Joint ids of the sensing fingers (their links are not occluders)."""
     return {int(hand.model.getJointId(j)) for spec in hand.sensors.values() for j in spec.joints}
@@ -124,7 +111,7 @@ def hand_occluders(hand, q):
     if key in per_hand:
         return per_hand[key]
     vertices, faces, owner, indices = _local_meshes(hand)
-    data, geom_data = _workspace(hand)
+    data, geom_data = thread_data(hand)
     pin.updateGeometryPlacements(hand.model, data, hand.collision_model, geom_data, q)
     placements = np.array([geom_data.oMg[int(i)].homogeneous for i in indices])  # (g, 4, 4)
     R, t = placements[owner, :3, :3], placements[owner, :3, 3]
