@@ -59,8 +59,11 @@ class Sensing:
             key = (k, int(contact))
             cached = self._measured.get(key)
             if cached is None:
+                # From the grasp's posture of the grasping fingers (backed off for this contact's
+                # beams), the sensing fingers' last one.
+                start = merge_sensing(self.hand, q, q_sense)
                 m, q_sense, why = measure_contact(
-                    self.hand, target, placed, q_sense, errors=self.errors, rng=self.rng
+                    self.hand, target, placed, start, errors=self.errors, rng=self.rng
                 )
                 cached = self._measured[key] = (
                     (m, q_sense.copy()) if m is not None else Rejection("vision_failed", f"{i}: {why}")

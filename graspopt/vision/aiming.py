@@ -48,7 +48,11 @@ def _axis_residual(hand, q, frame, dofs, target):
     return e, de, z @ d
 
 
-def point_finger(hand, q0, finger: str, target, n_starts: int = 4, tol: float = 1e-7):
+# Largest miss distance (m) of the laser's axis at an accepted pointing (:func:`point_finger`'s ``tol``).
+_POINTING_TOL = 1e-7
+
+
+def point_finger(hand, q0, finger: str, target, n_starts: int = 4, tol: float = _POINTING_TOL):
     """Joint solutions that point a sensing finger's frame ``+z`` axis through ``target``.
 
     Parameters
@@ -445,20 +449,22 @@ def aimings(
     min_range = _HOUSING_STANDOFF if min_range is None else min_range
     target = as_vector(target, "target", 3)
     laser_frame, camera_frame = sensor_frames(hand)
-    if mesh is not None:
-        q0 = back_off_fingers(hand, q0, mesh, standoff)
-    # Two starts: the laser's axis passes through its bending joint, so it points at a target from
-    # the target's side of the palm or across it, and the grid's best postures find both.
+    # The laser's pointing does not move the grasping fingers (nor depend on them): found first, so
+    # that the fingertips back off out of its beams. Two starts: the laser's axis passes through its
+    # bending joint, so it points at a target from the target's side of the palm or across it, and
+    # the grid's best postures find both.
     laser_dofs = hand.finger_dofs("laser")
     key = ("laser", q0[laser_dofs].tobytes())
-    if key in memo:
-        angles, miss = memo[key]
-        lasers = [q0.copy() for _ in angles]
-        for q_laser, theta in zip(lasers, angles, strict=True):
-            q_laser[laser_dofs] = theta
-    else:
+    if key not in memo:
         lasers, miss = point_finger(hand, q0, "laser", target, n_starts=_LASER_STARTS)
-        memo[key] = ([q_laser[laser_dofs] for q_laser in lasers], miss)
+        beams = np.array([[hand.frame_pose(q, laser_frame)[:3, 3], target] for q in lasers]).reshape(-1, 2, 3)
+        memo[key] = ([q_laser[laser_dofs] for q_laser in lasers], miss, beams)
+    angles, miss, beams = memo[key]
+    if mesh is not None:
+        q0 = back_off_fingers(hand, q0, mesh, standoff, clear_of=beams if len(beams) else None)
+    lasers = [q0.copy() for _ in angles]
+    for q_laser, theta in zip(lasers, angles, strict=True):
+        q_laser[laser_dofs] = theta
     if not lasers:
         detail = f"closest miss {miss * 1e3:.2f} mm" if np.isfinite(miss) else "it is always behind the laser"
         yield None, f"unreachable: the laser cannot point at the target within its limits ({detail})"
@@ -600,7 +606,7 @@ def measure_contact(
     return None, q0, why
 
 
-def back_off_fingers(hand, q, mesh, standoff: float = 0.02) -> np.ndarray:
+def back_off_fingers(hand, q, mesh, standoff: float = 0.02, clear_of=None) -> np.ndarray:
     """``q`` with each grasping fingertip that touches ``mesh`` backed off, out of the sensors' view.
 
     A fingertip touches when its sphere is within 1 mm of the surface. Its centre then moves
@@ -612,10 +618,61 @@ def back_off_fingers(hand, q, mesh, standoff: float = 0.02) -> np.ndarray:
     to either side, then all at half the distance; a finger that can do none stays (and may hide
     its contact). Fingers clear of the object keep their joints, so backing off
     twice changes nothing.
+
+    ``clear_of`` ``(s, 2, 3) float``, optional: segments (a laser's beams to its target, start and
+    end) that the grasping fingers' links should keep out of. A finger whose links, backed off, still
+    meet one (by their capsules, :func:`graspopt.vision.occlusion.finger_capsules`, within
+    ``_BEAM_CLEARANCE``) turns one joint from there by the smallest of ``_TURNS`` that clears every
+    segment and leaves its tip off the surface; where none does it keeps its first back-off.
     """
     q = hand.check_q(q)
     if standoff <= 0:
         return q
+    out = _backed_off(hand, q, mesh, standoff)
+    if clear_of is None:
+        return out
+    from .occlusion import finger_capsules, segment_distances
+
+    segments = np.asarray(clear_of, dtype=float).reshape(-1, 2, 3)
+    n_fingers = len(hand.grasping_fingers)
+
+    def beam_gaps(q_fingers):
+        """The gap ``(n_fingers,)`` between each finger's links at ``q_fingers`` and the segments."""
+        ends, radii, finger = finger_capsules(hand, q_fingers)
+        gaps = np.full(n_fingers, np.inf)
+        np.minimum.at(gaps, finger, segment_distances(ends, segments).min(axis=1) - radii)
+        return gaps
+
+    for f in np.flatnonzero(beam_gaps(out) < _BEAM_CLEARANCE):
+        name = hand.grasping_fingers[f]
+        dofs = np.asarray(hand.finger_dofs(name))
+        lo, hi = np.asarray(hand.lower)[dofs], np.asarray(hand.upper)[dofs]
+        tries = []
+        for turn in _TURNS:
+            for j in range(len(dofs)):
+                q_try = out.copy()
+                q_try[dofs[j]] = min(max(out[dofs[j]] + turn, lo[j]), hi[j])
+                if q_try[dofs[j]] != out[dofs[j]]:
+                    tries.append(q_try)
+        if not tries:
+            continue
+        tips = np.array([hand.fingertip_positions(q_try)[f] for q_try in tries])
+        off_surface = closest_points(mesh, tips)[1] >= hand.fingers[name].tip_radius + 0.2 * standoff
+        for q_try in (t for t, ok in zip(tries, off_surface, strict=True) if ok):
+            if beam_gaps(q_try)[f] >= _BEAM_CLEARANCE:
+                out[dofs] = q_try[dofs]
+                break
+    return out
+
+
+# How far a finger's links must stay from the laser beams :func:`back_off_fingers` is asked to keep
+# them out of (metres), and the joint turns it tries for that, smallest first (radians).
+_BEAM_CLEARANCE = 1e-3
+_TURNS = (0.3, -0.3, 0.6, -0.6, 0.9, -0.9)
+
+
+def _backed_off(hand, q, mesh, standoff: float) -> np.ndarray:
+    """:func:`back_off_fingers` without ``clear_of``."""
     # Each finger's back-off depends on the hand, its own joints and the mesh only: cached per mesh
     # and hand, so the fingers a planner places on the same contacts again are not solved again.
     cache = _BACKED_OFF.setdefault(mesh, weakref.WeakKeyDictionary()).setdefault(hand, {})
@@ -635,38 +692,80 @@ def back_off_fingers(hand, q, mesh, standoff: float = 0.02) -> np.ndarray:
     closest, dist, _ = closest_points(mesh, tips)
     touching = np.flatnonzero(dist < radii + 1e-3)
     if len(touching):
-        tips, closest, radii = tips[touching], closest[touching], radii[touching]
-        outward = tips - closest
-        outward /= np.maximum(np.linalg.norm(outward, axis=1, keepdims=True), 1e-12)
-        down = outward - np.array([0.0, 0.0, 1.0])
-        down /= np.maximum(np.linalg.norm(down, axis=1, keepdims=True), 1e-12)
-        palm_down = np.broadcast_to([0.0, 0.0, -1.0], outward.shape)
-        sideways = np.cross([0.0, 0.0, 1.0], outward)
-        sideways /= np.maximum(np.linalg.norm(sideways, axis=1, keepdims=True), 1e-12)
-        slanted = [
-            (down + side) / np.maximum(np.linalg.norm(down + side, axis=1, keepdims=True), 1e-12)
-            for side in (sideways, -sideways)
-        ]
-        directions = np.stack([down, palm_down, outward, *slanted] * 2, axis=1)  # (t, 10, 3)
-        steps = np.repeat([standoff, standoff / 2], 5)
-        goals = tips[:, None] + steps[:, None] * directions
-        # The tip must leave the surface, not slide along it (nor into the object): one query for
-        # every candidate goal of every touching finger, then per finger the first clear one it reaches.
-        clearances = closest_points(mesh, goals.reshape(-1, 3))[1].reshape(goals.shape[:2])
-        for t, radius, finger_goals, clearance in zip(touching, radii, goals, clearances, strict=True):
+        goals, steps = _back_off_goals(tips[touching], closest[touching], standoff)
+        # One query for every candidate goal of every touching finger.
+        gaps = closest_points(mesh, goals.reshape(-1, 3))[1].reshape(goals.shape[:2])
+        for t, finger_goals, gap in zip(touching, goals, gaps, strict=True):
             name = fingers[todo[t]]
-            for goal, step, gap in zip(finger_goals, steps, clearance, strict=True):
-                if gap < radius + 0.4 * step:
-                    continue
-                q_try = move_tip(hand, q, name, goal)
-                if q_try is not None:
-                    out[hand.finger_dofs(name)] = q_try[hand.finger_dofs(name)]
-                    break
+            q_try = _reach_first(hand, q, name, finger_goals, steps, gap, radii[t])
+            if q_try is None:
+                q_try = _turn_away(hand, q, mesh, name, radii[t] + 0.4 * standoff)
+            if q_try is not None:
+                out[hand.finger_dofs(name)] = q_try[hand.finger_dofs(name)]
     if len(cache) >= _MAX_BACKED_OFF:  # started afresh: a verdict depends on its key alone
         cache.clear()
     for name, key in zip(fingers, keys, strict=True):
         cache[key] = out[hand.finger_dofs(name)].copy()
     return out
+
+
+def _back_off_goals(tips, closest, standoff: float):
+    """The goals ``(t, 10, 3)`` of :func:`back_off_fingers` for tips ``(t, 3)`` touching the surface
+    at ``closest`` ``(t, 3)``, in the order tried, and the step ``(10,)`` of each."""
+    outward = tips - closest
+    outward /= np.maximum(np.linalg.norm(outward, axis=1, keepdims=True), 1e-12)
+    down = outward - np.array([0.0, 0.0, 1.0])
+    down /= np.maximum(np.linalg.norm(down, axis=1, keepdims=True), 1e-12)
+    palm_down = np.broadcast_to([0.0, 0.0, -1.0], outward.shape)
+    sideways = np.cross([0.0, 0.0, 1.0], outward)
+    sideways /= np.maximum(np.linalg.norm(sideways, axis=1, keepdims=True), 1e-12)
+    slanted = [
+        (down + side) / np.maximum(np.linalg.norm(down + side, axis=1, keepdims=True), 1e-12)
+        for side in (sideways, -sideways)
+    ]
+    directions = np.stack([down, palm_down, outward, *slanted] * 2, axis=1)  # (t, 10, 3)
+    steps = np.repeat([standoff, standoff / 2], 5)
+    return tips[:, None] + steps[:, None] * directions, steps
+
+
+def _reach_first(hand, q, name: str, goals, steps, gaps, radius: float):
+    """``q`` with finger ``name``'s tip moved to the first of ``goals`` ``(k, 3)`` it reaches whose
+    surface clearance ``gaps`` ``(k,)`` leaves the tip off the surface (the tip must leave it, not
+    slide along it nor into the object); None when it reaches none."""
+    for goal, step, gap in zip(goals, steps, gaps, strict=True):
+        if gap < radius + 0.4 * step:
+            continue
+        q_try = move_tip(hand, q, name, goal)
+        if q_try is not None:
+            return q_try
+    return None
+
+
+def _turn_away(hand, q, mesh, name: str, clearance: float):
+    """``q`` with one joint of finger ``name`` turned by up to ``_TURN`` radians (within its limits),
+    the turn that takes its tip furthest from ``mesh``, when that leaves it ``clearance`` metres
+    from the surface; else None. The fallback of a finger whose tip cannot move back along any of
+    :func:`back_off_fingers`'s directions (a finger stretched to its limits under the object)."""
+    dofs = np.asarray(hand.finger_dofs(name))
+    lo, hi = np.asarray(hand.lower)[dofs], np.asarray(hand.upper)[dofs]
+    tries = []
+    for j in range(len(dofs)):
+        for turn in (-_TURN, _TURN):
+            q_try = q.copy()
+            q_try[dofs[j]] = min(max(q[dofs[j]] + turn, lo[j]), hi[j])
+            if q_try[dofs[j]] != q[dofs[j]]:
+                tries.append(q_try)
+    if not tries:
+        return None
+    finger = hand.grasping_fingers.index(name)
+    tips = np.array([hand.fingertip_positions(q_try)[finger] for q_try in tries])
+    gaps = closest_points(mesh, tips)[1]
+    best = int(np.argmax(gaps))
+    return tries[best] if gaps[best] >= clearance else None
+
+
+# The largest turn of a joint when a fingertip backs off in joint space (:func:`_turn_away`), radians.
+_TURN = 0.4
 
 
 _BACKED_OFF: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()

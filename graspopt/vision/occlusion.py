@@ -124,3 +124,92 @@ def hand_occluders(hand, q):
         per_hand.pop(next(iter(per_hand)))
     per_hand[key] = result
     return result
+
+
+def finger_capsules(hand, q):
+    """The primitive links of the grasping fingers at ``q`` as capsules that hold them.
+
+    Returns
+    -------
+    ends : (g, 2, 3) float
+        Each capsule's axis end points, hand frame (a sphere's two coincide; a cylinder's and a
+        capsule's are the centres of its end faces; a box's, its centre).
+    radii : (g,) float
+        Each capsule's radius (a box's, its half diagonal).
+    finger : (g,) int
+        The index of the finger (in ``hand.grasping_fingers``) that carries it.
+    """
+    import pinocchio as pin
+
+    indices, local_ends, radii, finger = _finger_cores(hand)
+    data, geom_data = thread_data(hand)
+    pin.updateGeometryPlacements(hand.model, data, hand.collision_model, geom_data, hand.check_q(q))
+    placements = np.array([geom_data.oMg[int(i)].homogeneous for i in indices]).reshape(-1, 4, 4)
+    ends = np.einsum("gij,gej->gei", placements[:, :3, :3], local_ends) + placements[:, None, :3, 3]
+    return ends, radii, finger
+
+
+def _finger_cores(hand):
+    """The grasping fingers' primitive geometries: their indices ``(g,)``, axis end points in their
+    own frames ``(g, 2, 3)``, radii ``(g,)`` and fingers ``(g,)``; cached per hand."""
+    from ..collision import carried_geometries
+
+    cached = _CORES.get(hand)
+    if cached is None:
+        if hand.collision_model is None:
+            raise GraspError(f"hand {hand.name!r} has no collision model: its links cannot occlude")
+        geometries = list(hand.collision_model.geometryObjects)
+        indices, ends, radii, fingers = [], [], [], []
+        for f, name in enumerate(hand.grasping_fingers):
+            for i in sorted(carried_geometries(hand, geometries, hand.fingers[name])):
+                geometry = geometries[i].geometry
+                kind = type(geometry).__name__
+                if kind in ("Cylinder", "Capsule"):
+                    half, radius = geometry.halfLength, geometry.radius
+                elif kind == "Sphere":
+                    half, radius = 0.0, geometry.radius
+                elif kind == "Box":
+                    half, radius = 0.0, float(np.linalg.norm(geometry.halfSide))
+                else:
+                    continue
+                indices.append(i)
+                ends.append([[0.0, 0.0, -half], [0.0, 0.0, half]])
+                radii.append(radius)
+                fingers.append(f)
+        cached = _CORES[hand] = (
+            np.array(indices, dtype=int),
+            np.array(ends).reshape(-1, 2, 3),
+            np.array(radii),
+            np.array(fingers, dtype=int),
+        )
+    return cached
+
+
+_CORES: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+
+
+def segment_distances(a, b) -> np.ndarray:
+    """Distances ``(n, m)`` between segments ``a (n, 2, 3)`` and ``b (m, 2, 3)`` (end points).
+
+    The closest points are ``a0 + s u`` and ``b0 + t v`` with ``s, t`` in ``[0, 1]``: ``s`` from the
+    unconstrained minimum clamped, ``t`` from ``s`` and clamped, then ``s`` again from ``t``
+    (Ericson, *Real-Time Collision Detection*, 5.1.9); a degenerate segment is a point.
+    """
+    a, b = np.asarray(a, dtype=float)[:, None], np.asarray(b, dtype=float)[None]
+    u, v = a[..., 1, :] - a[..., 0, :], b[..., 1, :] - b[..., 0, :]
+    w = a[..., 0, :] - b[..., 0, :]
+    uu, vv, uv = (u * u).sum(-1), (v * v).sum(-1), (u * v).sum(-1)
+    uw, vw = (u * w).sum(-1), (v * w).sum(-1)
+    tiny = 1e-30
+    denominator = uu * vv - uv * uv
+    s = np.where(
+        denominator > tiny * np.maximum(uu * vv, tiny),
+        (uv * vw - vv * uw) / np.maximum(denominator, tiny),
+        0.0,
+    )
+    s = np.clip(s, 0.0, 1.0)
+    t = np.where(vv > tiny, (uv * s + vw) / np.maximum(vv, tiny), 0.0)
+    t = np.clip(t, 0.0, 1.0)
+    s = np.clip(np.where(uu > tiny, (uv * t - uw) / np.maximum(uu, tiny), 0.0), 0.0, 1.0)
+    gap = w + s[..., None] * u - t[..., None] * v
+    return np.linalg.norm(gap, axis=-1)
