@@ -449,19 +449,11 @@ def aimings(
     min_range = _HOUSING_STANDOFF if min_range is None else min_range
     target = as_vector(target, "target", 3)
     laser_frame, camera_frame = sensor_frames(hand)
-    # The laser's pointing does not move the grasping fingers (nor depend on them): found first, so
-    # that the fingertips back off out of its beams. Two starts: the laser's axis passes through its
-    # bending joint, so it points at a target from the target's side of the palm or across it, and
-    # the grid's best postures find both.
-    laser_dofs = hand.finger_dofs("laser")
-    key = ("laser", q0[laser_dofs].tobytes())
-    if key not in memo:
-        lasers, miss = point_finger(hand, q0, "laser", target, n_starts=_LASER_STARTS)
-        beams = np.array([[hand.frame_pose(q, laser_frame)[:3, 3], target] for q in lasers]).reshape(-1, 2, 3)
-        memo[key] = ([q_laser[laser_dofs] for q_laser in lasers], miss, beams)
-    angles, miss, beams = memo[key]
+    angles, miss, normal = _laser_roots(hand, q0, target, mesh, memo)
     if mesh is not None:
-        q0 = back_off_fingers(hand, q0, mesh, standoff, clear_of=beams if len(beams) else None)
+        beams = _laser_beams(hand, q0, target, normal, angles, memo, grazing_deg, min_range)
+        q0 = back_off_fingers(hand, q0, mesh, standoff, clear_of=beams)
+    laser_dofs = hand.finger_dofs("laser")
     lasers = [q0.copy() for _ in angles]
     for q_laser, theta in zip(lasers, angles, strict=True):
         q_laser[laser_dofs] = theta
@@ -479,12 +471,6 @@ def aimings(
         occluders = hand_occluders(hand, q0)  # the sensing fingers' own heads are left out of these
         hand_caster = ray_caster(occluders)
     check_errors = errors.only("contrast")
-    normal = None
-    if mesh is not None and "normal" in memo:
-        normal = memo["normal"]
-    elif mesh is not None:
-        _, _, face = closest_points(mesh, target[None])
-        normal = memo["normal"] = -np.asarray(mesh.face_normals)[face[0]]  # inward
     cos_grazing = np.cos(np.radians(grazing_deg))
     # The failure reported is the one that got furthest: (stage, reason), highest stage wins.
     failure = (0, "occluded: the laser reaches the target only through the object or grazing it")
@@ -545,6 +531,47 @@ def aimings(
                 continue
             failure = max(failure, (stage, why))
     yield None, failure[1]
+
+
+def _laser_roots(hand, q0, target, mesh, memo):
+    """The laser's joint values at its pointing solutions, the closest miss, and the target's inward
+    normal (None without a mesh), kept in ``memo`` for another aiming at the same target.
+
+    The laser's pointing does not move the grasping fingers nor depend on them: found before they
+    back off, so that they back off out of its way. Its search has starts besides the current
+    posture: the laser's axis passes through its bending joint, so it points at a target from the
+    target's side of the palm or across it.
+    """
+    laser_dofs = hand.finger_dofs("laser")
+    key = ("laser", q0[laser_dofs].tobytes())
+    if key not in memo:
+        lasers, miss = point_finger(hand, q0, "laser", target, n_starts=_LASER_STARTS)
+        memo[key] = ([q_laser[laser_dofs] for q_laser in lasers], miss)
+    if mesh is not None and "normal" not in memo:
+        _, _, face = closest_points(mesh, target[None])
+        memo["normal"] = -np.asarray(mesh.face_normals)[face[0]]  # inward
+    return (*memo[key], memo.get("normal"))
+
+
+def _laser_beams(hand, q0, target, normal, angles, memo, grazing_deg, min_range):
+    """The laser's beams ``(s, 2, 3)`` (origin, ``target``) from its postures ``angles`` that meet the
+    surface off grazing and beyond ``min_range``: what the grasping fingers back off out of
+    (:func:`back_off_fingers`'s ``clear_of``); None when no posture is left."""
+    key = ("beams", float(grazing_deg), float(min_range))
+    if key not in memo:
+        laser_frame, _ = sensor_frames(hand)
+        laser_dofs = hand.finger_dofs("laser")
+        beams = []
+        for theta in angles:
+            q_laser = q0.copy()
+            q_laser[laser_dofs] = theta
+            origin = hand.frame_pose(q_laser, laser_frame)[:3, 3]
+            beam = target - origin
+            length = np.linalg.norm(beam)
+            if beam @ normal >= np.cos(np.radians(grazing_deg)) * length and length >= min_range:
+                beams.append([origin, target])
+        memo[key] = np.array(beams) if beams else None
+    return memo[key]
 
 
 def measure_contact(
@@ -619,11 +646,12 @@ def back_off_fingers(hand, q, mesh, standoff: float = 0.02, clear_of=None) -> np
     its contact). Fingers clear of the object keep their joints, so backing off
     twice changes nothing.
 
-    ``clear_of`` ``(s, 2, 3) float``, optional: segments (a laser's beams to its target, start and
-    end) that the grasping fingers' links should keep out of. A finger whose links, backed off, still
-    meet one (by their capsules, :func:`graspopt.vision.occlusion.finger_capsules`, within
-    ``_BEAM_CLEARANCE``) turns one joint from there by the smallest of ``_TURNS`` that clears every
-    segment and leaves its tip off the surface; where none does it keeps its first back-off.
+    ``clear_of`` ``(s, 2, 3) float``, optional: segments (the laser's beams to its target, start and
+    end; :func:`_laser_beams`) that the grasping fingers' links should keep out of. A finger whose
+    links, backed off, still come within ``_BEAM_CLEARANCE`` of one (the links as the capsules that
+    hold them, :func:`graspopt.vision.occlusion.finger_capsules`) turns one joint from there by the
+    smallest of ``_TURNS`` that clears them all and leaves its tip off the surface; where none does
+    it keeps its first back-off.
     """
     q = hand.check_q(q)
     if standoff <= 0:
