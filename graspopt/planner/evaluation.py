@@ -100,7 +100,7 @@ class Evaluator:
             if why:
                 return None, why
             self.held_with_mesh_normals += 1
-            measurements, q_sense, why = self.sensing.measure(k, q, points, contact_ids)
+            measurements, q_sense, why = self.sensing.measure(k, q, points, true_normals, contact_ids)
             if why:
                 return None, why
             measured_points = np.array([m.point for m in measurements])

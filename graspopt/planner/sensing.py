@@ -42,8 +42,9 @@ class Sensing:
         # (placement, contact) -> (measurement, q of the sensing fingers), or the Rejection
         self._measured: dict[tuple, object] = {}
 
-    def measure(self, k: int, q, points, contact_ids):
-        """The sensor's measurement of each contact, aimed from ``q`` on.
+    def measure(self, k: int, q, points, normals, contact_ids):
+        """The sensor's measurement of each contact (``points``, ``normals`` the mesh's, inward),
+        aimed from ``q`` on.
 
         Returns
         -------
@@ -55,7 +56,7 @@ class Sensing:
         placed = self.placed_meshes[k]
         q_sense = np.array(q, dtype=float)
         measurements = []
-        for i, (target, contact) in enumerate(zip(points, contact_ids, strict=True)):
+        for i, (target, normal, contact) in enumerate(zip(points, normals, contact_ids, strict=True)):
             key = (k, int(contact))
             cached = self._measured.get(key)
             if cached is None:
@@ -63,7 +64,7 @@ class Sensing:
                 # beams), the sensing fingers' last one.
                 start = merge_sensing(self.hand, q, q_sense)
                 m, q_sense, why = measure_contact(
-                    self.hand, target, placed, start, errors=self.errors, rng=self.rng
+                    self.hand, target, placed, start, errors=self.errors, rng=self.rng, normal=normal
                 )
                 cached = self._measured[key] = (
                     (m, q_sense.copy()) if m is not None else Rejection("vision_failed", f"{i}: {why}")

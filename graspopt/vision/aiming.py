@@ -470,7 +470,7 @@ def aimings(
 
         occluders = hand_occluders(hand, q0)  # the sensing fingers' own heads are left out of these
         hand_caster = ray_caster(occluders)
-    check_errors = errors.only("contrast")
+    check_errors = errors.only("contrast") if verify else None
     cos_grazing = np.cos(np.radians(grazing_deg))
     # The failure reported is the one that got furthest: (stage, reason), highest stage wins.
     failure = (0, "occluded: the laser reaches the target only through the object or grazing it")
@@ -584,6 +584,7 @@ def measure_contact(
     rng=None,
     attempts: int = 3,
     camera: Camera | None = None,
+    normal=None,
     **aim_options,
 ):
     """Aim at ``target`` and measure it, re-aiming after a failed (noisy) measurement.
@@ -592,6 +593,9 @@ def measure_contact(
     full error model (:func:`measure_with_hand`); the first valid measurement is returned. As in
     :func:`aim_sensors`, a failure by the hand's links is retried with the fingertips backed off
     further.
+
+    ``normal`` ``(3,) float``, optional: the surface's inward unit normal at ``target`` when the
+    caller knows it (a planner's sampled contact); else the normal of the mesh's nearest face.
 
     Returns
     -------
@@ -605,6 +609,11 @@ def measure_contact(
     errors = as_sensor_errors(errors, SensorErrors())
     standoff = aim_options.pop("standoff", 0.02)
     why, tried, memo = "", 0, {}
+    if normal is not None:
+        normal = as_vector(normal, "normal", 3)
+        if abs(np.linalg.norm(normal) - 1.0) > 1e-6:
+            raise GraspError(f"normal must be a unit vector, got one of length {np.linalg.norm(normal):.6g}")
+        memo["normal"] = normal
     # A grasping fingertip backed off into the beam or the view is backed off further, once (what
     # does not depend on the grasping fingers found once for both, ``memo``).
     for backed_off in (standoff, _FURTHER * standoff):

@@ -17,6 +17,7 @@ iteration.
 
 from __future__ import annotations
 
+import functools
 import weakref
 
 import numpy as np
@@ -108,7 +109,7 @@ class SensorChain:
         )
         return e, de.transpose(0, 2, 1), along
 
-    @property
+    @functools.cached_property
     def pan_tilt(self) -> bool:
         """Whether the chain is a pan-tilt: two joints, the frame's ``+z`` axis perpendicular to the
         second joint's axis and meeting it (to 1e-9 m), so that :meth:`pointing_roots` applies."""
