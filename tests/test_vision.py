@@ -547,6 +547,10 @@ def test_sensing_calls_name_their_bad_input(paper_hand):
         measure_contact(paper_hand, [0.0, 0.0, 0.07], box, errors=1)
     with pytest.raises(GraspError, match=r"camera must be a graspopt\.Camera, got str"):
         measure_contact(paper_hand, [0.0, 0.0, 0.07], box, camera="wide")
+    with pytest.raises(GraspError, match="normal must be a unit vector, got one of length 2"):
+        measure_contact(paper_hand, [0.0, 0.0, 0.02], box, normal=[0.0, 0.0, -2.0])
+    with pytest.raises(GraspError, match="normal must have shape"):
+        measure_contact(paper_hand, [0.0, 0.0, 0.02], box, normal=[0.0, -1.0])
     with pytest.raises(GraspError, match="points must have shape"):
         laser_reachable(paper_hand, box, [[0.0, 0.0]], [[0.0, 0.0, 1.0]])
     with pytest.raises(GraspError, match="normals has 2 rows, expected 3"):
@@ -561,6 +565,24 @@ def test_sensing_calls_name_their_bad_input(paper_hand):
         scan_with_hand(paper_hand, box, errors=1)
     with pytest.raises(GraspError, match=r"grasp must be a graspopt\.Grasp .*, got str"):
         measure_posture(paper_hand, box, "best")
+
+
+def test_measure_contact_with_the_known_normal_measures_as_without(paper_hand):
+    """The surface normal a caller passes (a planner's sampled contact: the face's) is the one the
+    aiming finds itself on the mesh: the same measurement, from the same random draws."""
+    from graspopt.vision import measure_contact
+
+    box, centre = held_box(paper_hand)
+    target = centre + [0.0, 0.015, 0.0]  # the centre of the face towards +y
+    found = measure_contact(paper_hand, target, box, rng=3)
+    given = measure_contact(paper_hand, target, box, rng=3, normal=[0.0, -1.0, 0.0])
+    assert found[0] is not None and found[0].valid, found[2]
+    np.testing.assert_array_equal(given[0].point, found[0].point)
+    np.testing.assert_array_equal(given[0].normal, found[0].normal)
+    np.testing.assert_array_equal(given[1], found[1])
+    # It is the normal the aiming uses: one along the face, the beam would graze the surface.
+    along = measure_contact(paper_hand, target, box, rng=3, normal=[0.0, 0.0, -1.0])
+    assert along[0] is None and "grazing" in along[2]
 
 
 def test_aiming_fails_with_a_reason(paper_hand):
@@ -783,16 +805,66 @@ def test_a_grasping_finger_between_the_camera_and_the_contact_hides_it(paper_han
 def test_backing_off_clears_touching_fingertips_once(paper_hand):
     from graspopt.vision import back_off_fingers
 
-    box, _ = held_box(paper_hand)
-    tips = paper_hand.fingertip_positions(paper_hand.neutral())
-    closest = box.nearest.on_surface(tips)[0]
-    inward = (closest - tips) / np.linalg.norm(closest - tips, axis=1, keepdims=True)
-    q, ok, _ = solve_ik(paper_hand, closest, inward, q0=paper_hand.neutral())
-    assert ok
+    box, q, _ = _box_grasp(paper_hand)
     backed = back_off_fingers(paper_hand, q, box, standoff=0.02)
     gap = box.nearest.on_surface(paper_hand.fingertip_positions(backed))[1] - 0.009
     assert np.all(gap > 0.4 * 0.02)
     np.testing.assert_array_equal(back_off_fingers(paper_hand, backed, box), backed)
+
+
+def _box_grasp(hand):
+    """``held_box``'s box and a configuration with every fingertip on its nearest point of it."""
+    box, _ = held_box(hand)
+    tips = hand.fingertip_positions(hand.neutral())
+    closest = box.nearest.on_surface(tips)[0]
+    inward = (closest - tips) / np.linalg.norm(closest - tips, axis=1, keepdims=True)
+    q, ok, _ = solve_ik(hand, closest, inward, q0=hand.neutral())
+    assert ok
+    return box, q, closest
+
+
+def test_backed_off_fingers_keep_out_of_the_laser_beams_they_are_given(paper_hand):
+    """A beam from beyond a backed-off fingertip to its contact is blocked by the hand; backed off
+    clear of that beam, the finger turns one joint and a ray along the beam meets none of the hand's
+    links (an independent ray cast on their meshes), its tip still off the surface."""
+    from graspopt.vision import back_off_fingers, hand_occluders
+
+    box, q, contacts = _box_grasp(paper_hand)
+    backed = back_off_fingers(paper_hand, q, box)
+    for i, name in enumerate(paper_hand.grasping_fingers):
+        target = contacts[i]
+        origin = target + 2.5 * (paper_hand.fingertip_positions(backed)[i] - target)
+        length = np.linalg.norm(target - origin)
+        beam = ((target - origin) / length)[None]
+        assert RayCaster(hand_occluders(paper_hand, backed)).first_hits(origin[None], beam)[1][0] < length
+        clear = back_off_fingers(paper_hand, q, box, clear_of=[[origin, target]])
+        assert np.isinf(RayCaster(hand_occluders(paper_hand, clear)).first_hits(origin[None], beam)[1][0])
+        moved = np.flatnonzero(clear != backed)
+        assert len(moved) == 1 and moved[0] in paper_hand.finger_dofs(name)
+        gap = box.nearest.on_surface(paper_hand.fingertip_positions(clear))[1] - 0.009
+        assert np.all(gap >= 0.2 * 0.02)
+
+
+def test_a_fingertip_that_cannot_move_back_turns_a_joint_instead(paper_hand):
+    """Finger 3 stretched near its limits with a box's bottom face on its tip cannot move the tip
+    straight down (every back-off direction here: along the normal, down, and down to either
+    side), by 20 mm or 10 mm: it turns one joint by at most 0.4 rad instead, off the surface."""
+    from graspopt.ik import move_tip
+    from graspopt.vision import back_off_fingers
+
+    q = paper_hand.neutral()
+    dofs = paper_hand.finger_dofs("finger3")
+    q[dofs] = (-1.5177, -0.5287, 1.3347)
+    tip = paper_hand.fingertip_positions(q)[2]
+    box = trimesh.creation.box(extents=(0.03, 0.03, 0.02))
+    box.apply_translation(tip + [0.0, 0.0, 0.009 + 0.01])  # its bottom face on the tip sphere
+    for step in (0.02, 0.01):
+        assert move_tip(paper_hand, q, "finger3", tip - [0.0, 0.0, step]) is None
+    backed = back_off_fingers(paper_hand, q, box, standoff=0.02)
+    turned = backed - q
+    assert np.count_nonzero(turned) == 1 and np.flatnonzero(turned)[0] in dofs
+    assert 0 < np.abs(turned).max() <= 0.4 + 1e-12
+    assert box.nearest.on_surface(paper_hand.fingertip_positions(backed)[2:])[1][0] - 0.009 >= 0.4 * 0.02
 
 
 @pytest.mark.parametrize("name", ["box", "duck"])
