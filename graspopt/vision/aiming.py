@@ -333,9 +333,11 @@ def aim_sensors(
     with the error model's dropout but no noise).
 
     Before the grasp the grasping fingers must not hide the contacts: a fingertip touching the
-    object in ``q0`` is first backed off ``standoff`` along its contact normal
-    (:func:`back_off_fingers`), and the returned ``q`` keeps it there; when the hand's links still
-    block every aiming, the fingertips are backed off ``3.5 * standoff`` and the aiming tried again.
+    object in ``q0`` is first backed off ``standoff`` from its contact (:func:`back_off_fingers`),
+    its finger's links out of the beams of the laser postures that can light the target (the
+    laser's pointing does not depend on the grasping fingers, so it is found first), and the
+    returned ``q`` keeps it there; when the hand's links still block every aiming, the fingertips
+    are backed off ``3.5 * standoff`` and the aiming tried again.
 
     Parameters
     ----------
