@@ -547,6 +547,12 @@ def test_sensing_calls_name_their_bad_input(paper_hand):
         measure_contact(paper_hand, [0.0, 0.0, 0.07], box, errors=1)
     with pytest.raises(GraspError, match=r"camera must be a graspopt\.Camera, got str"):
         measure_contact(paper_hand, [0.0, 0.0, 0.07], box, camera="wide")
+    with pytest.raises(GraspError, match=r"max_checks must be an integer, got None"):
+        aim_sensors(paper_hand, [0.0, 0.0, 0.02], box, max_checks=None)
+    with pytest.raises(GraspError, match=r"eye_grid must be two counts \(ring, bend\), got 5"):
+        measure_contact(paper_hand, [0.0, 0.0, 0.02], box, eye_grid=5)
+    with pytest.raises(GraspError, match=r"grazing_deg must be in \[0, 90\], got 120"):
+        aim_sensors(paper_hand, [0.0, 0.0, 0.02], box, grazing_deg=120)
     with pytest.raises(GraspError, match="normal must be a unit vector, got one of length 2"):
         measure_contact(paper_hand, [0.0, 0.0, 0.02], box, normal=[0.0, 0.0, -2.0])
     with pytest.raises(GraspError, match="normal must have shape"):

@@ -24,7 +24,7 @@ import weakref
 
 import numpy as np
 
-from .._validate import as_hand, as_real, as_rows, as_vector
+from .._validate import as_count, as_hand, as_real, as_rows, as_vector
 from ..collision import sensing_clashes
 from ..errors import GraspError
 from ..ik import frame_pose_table, joint_grid, move_tip
@@ -448,7 +448,15 @@ def aimings(
     memo = {} if _memo is None else _memo
     camera = as_camera(camera)
     errors = as_sensor_errors(errors, SensorErrors())
-    min_range = _HOUSING_STANDOFF if min_range is None else min_range
+    min_range = _HOUSING_STANDOFF if min_range is None else as_real(min_range, "min_range", low=0.0)
+    standoff = as_real(standoff, "standoff", low=0.0)
+    margin_px = as_real(margin_px, "margin_px", low=0.0)
+    grazing_deg = as_real(grazing_deg, "grazing_deg", low=0.0, high=90.0)
+    min_triangulation_deg = as_real(min_triangulation_deg, "min_triangulation_deg", low=0.0, high=90.0)
+    max_checks = as_count(max_checks, "max_checks", low=1)
+    if not isinstance(eye_grid, (tuple, list)) or len(eye_grid) != 2:
+        raise GraspError(f"eye_grid must be two counts (ring, bend), got {eye_grid!r}")
+    eye_grid = tuple(as_count(k, "eye_grid", low=1) for k in eye_grid)
     target = as_vector(target, "target", 3)
     laser_frame, camera_frame = sensor_frames(hand)
     angles, miss, normal = _laser_roots(hand, q0, target, mesh, memo)
