@@ -567,10 +567,10 @@ def _laser_beams(hand, q0, target, normal, angles, memo, grazing_deg, min_range)
     """The laser's beams ``(s, 2, 3)`` (origin, ``target``) from its postures ``angles`` that meet the
     surface off grazing and beyond ``min_range``: what the grasping fingers back off out of
     (:func:`back_off_fingers`'s ``clear_of``); None when no posture is left."""
-    key = ("beams", float(grazing_deg), float(min_range))
+    laser_dofs = hand.finger_dofs("laser")
+    key = ("beams", q0[laser_dofs].tobytes(), float(grazing_deg), float(min_range))
     if key not in memo:
         laser_frame, _ = sensor_frames(hand)
-        laser_dofs = hand.finger_dofs("laser")
         beams = []
         for theta in angles:
             q_laser = q0.copy()
@@ -661,9 +661,11 @@ def back_off_fingers(hand, q, mesh, standoff: float = 0.02, clear_of=None) -> np
     sensing fingers look in from above the grasp, and a tip backed off along the normal alone
     would sit on their line of sight. Where that is out of the finger's reach (or leaves the tip
     within ``0.4 * standoff`` of the surface) it tries straight down, along the normal, and down and
-    to either side, then all at half the distance; a finger that can do none stays (and may hide
-    its contact). Fingers clear of the object keep their joints, so backing off
-    twice changes nothing.
+    to either side, then all at half the distance. A finger that can do none (one stretched to its
+    joint limits under the object: 22 % of the touching fingers of random 000-019's vision plans)
+    turns the one joint, by up to ``_TURN``, that takes its tip furthest from the surface, when that
+    leaves it ``0.4 * standoff`` off; else it stays (and may hide its contact). Fingers clear of the
+    object keep their joints, so backing off twice changes nothing.
 
     ``clear_of`` ``(s, 2, 3) float``, optional: segments (the laser's beams to its target, start and
     end; :func:`_laser_beams`) that the grasping fingers' links should keep out of. A finger whose
