@@ -1404,7 +1404,8 @@ def _brute_force_beams(points, normals, origins, axes, grazing_deg=75.0):
 
 def test_nearest_beams_agrees_with_every_posture_directly(paper_hand):
     """The blocked matrix-product search picks the posture, cosine and distance of a direct search
-    of all 432 postures, on 4,000 points of two objects around the hand."""
+    of all 432 postures, on 4,000 points of two objects around the hand; so does the search pruned to
+    the beams that may pass within 15 degrees, wherever the nearest beam does."""
     from graspopt.vision.aiming import _grid_beams, _nearest_beams, grid_poses
     from graspopt.vision.cross import sensor_frames
 
@@ -1424,6 +1425,14 @@ def test_nearest_beams_agrees_with_every_posture_directly(paper_hand):
         np.testing.assert_allclose(found[1][lit], cos[lit], rtol=0, atol=1e-12)
         np.testing.assert_allclose(found[2][lit], dist[lit], rtol=0, atol=1e-12)
         assert np.isneginf(found[1][~lit]).all()
+        # Ranking only the beams that may pass within 15 degrees (the screen's miss) gives the same
+        # answer where the nearest does, and a miss beyond 15 degrees where it does not.
+        within = cos >= np.cos(np.radians(15.0))
+        pruned = _nearest_beams(points, normals, origins, axes, 75.0, 15.0)
+        np.testing.assert_array_equal(pruned[0][within], found[0][within])
+        np.testing.assert_array_equal(pruned[1][within], found[1][within])
+        np.testing.assert_array_equal(pruned[2][within], found[2][within])
+        assert (pruned[1][~within] < np.cos(np.radians(15.0))).all()
 
 
 def test_laser_reachable_agrees_with_brute_force_screen(paper_hand):

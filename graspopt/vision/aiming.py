@@ -974,7 +974,9 @@ def laser_reachable(
         ok = near >= crease_clearance
     idx = np.flatnonzero(ok)
     min_cos = np.cos(np.radians(max_miss_deg))
-    best, best_cos, best_dist = _nearest_beams(points[idx], normals[idx], origins, axes, grazing_deg)
+    best, best_cos, best_dist = _nearest_beams(
+        points[idx], normals[idx], origins, axes, grazing_deg, max_miss_deg
+    )
     aimed = (best_cos >= min_cos) & (best_dist >= min_range)
     ok[idx[~aimed]] = False
     idx, best, best_dist = idx[aimed], best[aimed], best_dist[aimed]
@@ -1006,37 +1008,87 @@ _GRID_BEAMS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 _BEAM_BLOCK = 64
 
 
-def _nearest_beams(points, normals, origins, axes, grazing_deg):
+def _nearest_beams(points, normals, origins, axes, grazing_deg, max_miss_deg=180.0):
     """For each point ``(n, 3)``, the laser posture (of ``origins, axes (m, 3)``) whose beam passes
     nearest it by angle, among those lighting it from its lit side within ``grazing_deg``.
 
-    Returns ``best (n,) int``, the cosine of that angle ``(n,)`` (``-inf`` where no posture lights
-    the point) and the distance from that posture ``(n,)``.
+    Only the beams that pass within ``max_miss_deg`` of a point are ranked for it: the points go in
+    compact blocks (:func:`_point_blocks`), and a beam is left out of a block when its angle to the
+    block's bounding sphere (centre ``c``, radius ``r``) exceeds ``max_miss_deg + asin(r / |c - o|)``,
+    which bounds its angle to every point of the block. Where the nearest beam misses by less than
+    ``max_miss_deg`` the answer is the full search's (the same products, element by element, on the
+    beams kept, in their order); elsewhere its cosine is below ``cos(max_miss_deg)``.
+
+    Returns ``best (n,) int``, the cosine of that angle ``(n,)`` (``-inf`` where no posture ranked
+    lights the point) and the distance from that posture ``(n,)``.
     """
     n = len(points)
-    best, best_cos, best_dist = np.zeros(n, dtype=int), np.empty(n), np.empty(n)
-    o2 = (origins**2).sum(axis=1)[None]
-    oa = (origins * axes).sum(axis=1)[None]
+    best, best_cos, best_dist = np.zeros(n, dtype=int), np.full(n, -np.inf), np.zeros(n)
+    blocks = _point_blocks(points, _BEAM_BLOCK)
+    if not blocks:
+        return best, best_cos, best_dist
+    o2 = (origins**2).sum(axis=1)
+    oa = (origins * axes).sum(axis=1)
     cos_grazing = np.cos(np.radians(grazing_deg))
-    for start in range(0, n, _BEAM_BLOCK):
-        p, nrm = points[start : start + _BEAM_BLOCK], normals[start : start + _BEAM_BLOCK]
+    ranked = _beams_within(points, blocks, origins, axes, o2, oa, np.radians(max_miss_deg))
+    for block, beams in zip(blocks, ranked, strict=True):
+        if beams.size == 0:
+            continue
+        p, nrm, o, a = points[block], normals[block], origins[beams], axes[beams]
         # The (k, m) products of d = p - o with the axes, the normals and itself, as matrix products.
         # In place where a temporary would do (the same operations in the same order).
-        dist = (p**2).sum(axis=1)[:, None] + o2
-        dist -= 2.0 * p @ origins.T
+        dist = (p**2).sum(axis=1)[:, None] + o2[beams][None]
+        dist -= 2.0 * p @ o.T
         np.sqrt(np.maximum(dist, 0.0, out=dist), out=dist)
-        cos_miss = p @ axes.T
-        cos_miss -= oa
+        cos_miss = p @ a.T
+        cos_miss -= oa[beams][None]
         cos_miss /= np.maximum(dist, 1e-12)
         # Only postures from which the beam meets the surface on its lit side, off grazing, count.
-        into = nrm @ origins.T
+        into = nrm @ o.T
         np.subtract((p * nrm).sum(axis=1)[:, None], into, out=into)
         np.copyto(cos_miss, -np.inf, where=~(into >= cos_grazing * dist))
         k = np.argmax(cos_miss, axis=1)
         rows = np.arange(len(p))
-        block = slice(start, start + len(p))
-        best[block], best_cos[block], best_dist[block] = k, cos_miss[rows, k], dist[rows, k]
+        best[block], best_cos[block], best_dist[block] = beams[k], cos_miss[rows, k], dist[rows, k]
     return best, best_cos, best_dist
+
+
+def _point_blocks(points, size: int) -> list[np.ndarray]:
+    """Indices of ``points`` ``(n, 3)`` in spatially compact blocks of at most ``size``: halved at
+    the median along their widest extent until small enough."""
+    pending, blocks = [np.arange(len(points))] if len(points) else [], []
+    while pending:
+        idx = pending.pop()
+        if len(idx) <= size:
+            blocks.append(idx)
+            continue
+        along = points[idx]
+        order = idx[np.argsort(along[:, np.argmax(np.ptp(along, axis=0))], kind="stable")]
+        pending += [order[len(order) // 2 :], order[: len(order) // 2]]
+    return blocks
+
+
+def _beams_within(points, blocks, origins, axes, o2, oa, half_angle: float) -> list[np.ndarray]:
+    """For each block of :func:`_nearest_beams`, the beams that may pass within ``half_angle``
+    (radians) of one of its points.
+
+    A point ``p`` within ``r`` of the block's centre ``c`` is seen from the beam's origin ``o`` at
+    most ``beta = asin(r / |c - o|)`` from ``c``, so a beam whose axis lies more than
+    ``half_angle + beta`` from ``c - o`` misses every point by more than ``half_angle``. Kept: the
+    beams with ``cos(c - o, axis) >= cos(half_angle + beta)`` (less a rounding margin), and all of
+    them where ``half_angle + beta`` reaches 90 degrees (the cosine's bound no longer monotonic).
+    """
+    centres = np.array([0.5 * (points[b].min(axis=0) + points[b].max(axis=0)) for b in blocks])
+    radii = np.array(
+        [np.sqrt(((points[b] - c) ** 2).sum(axis=1).max()) for b, c in zip(blocks, centres, strict=True)]
+    )
+    # (blocks, m): the distances and cosines from each beam's origin to each block's centre.
+    reach = np.sqrt(np.maximum((centres**2).sum(axis=1)[:, None] + o2 - 2.0 * centres @ origins.T, 0.0))
+    cos_centre = (centres @ axes.T - oa) / np.maximum(reach, 1e-12)
+    sin_beta = np.minimum(radii[:, None] / np.maximum(reach, 1e-12), 1.0)
+    cos_bound = np.cos(half_angle) * np.sqrt(1.0 - sin_beta**2) - np.sin(half_angle) * sin_beta
+    keep = (cos_centre >= cos_bound - 1e-9) | (sin_beta >= np.cos(min(half_angle, np.pi / 2)))
+    return [np.flatnonzero(k) for k in keep]
 
 
 _CREASES: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
