@@ -223,23 +223,28 @@ def _best_aligned(tiers, alignment, count: int) -> np.ndarray:
     return reachable[np.argsort(-alignment[reachable], kind="stable")[:count]]
 
 
-def _screen_unlit(hand, placed, surface: Surface, which) -> Surface:
-    """``surface`` with the contacts among ``which`` that the laser cannot measure unreachable.
+def _unlit(hand, placed, surface: Surface, which) -> np.ndarray:
+    """``(n,) bool``: the contacts among ``which`` ``(n,) bool`` that the laser cannot measure.
 
     The screen is :func:`graspopt.vision.laser_reachable`, with the range below which the laser's
-    fan cannot cover the measurement's fitting window. ``which`` (n,) bool selects the contacts to
-    screen; the others keep their tiers.
+    fan cannot cover the measurement's fitting window.
     """
     from ..vision import laser_reachable
 
     screened = np.flatnonzero(which)
-    if screened.size == 0:
-        return surface
-    lit = laser_reachable(
-        hand, placed, surface.points[screened], surface.normals[screened], min_range=_LASER_MIN_RANGE
-    )
+    unlit = np.zeros(len(surface.points), dtype=bool)
+    if screened.size:
+        lit = laser_reachable(
+            hand, placed, surface.points[screened], surface.normals[screened], min_range=_LASER_MIN_RANGE
+        )
+        unlit[screened[~lit]] = True
+    return unlit
+
+
+def _unreachable(surface: Surface, contacts) -> Surface:
+    """``surface`` with ``contacts`` ``(n,) bool`` unreachable by every finger."""
     tiers = surface.tiers.copy()
-    tiers[:, screened[~lit]] = UNREACHABLE
+    tiers[:, contacts] = UNREACHABLE
     return surface._replace(tiers=tiers)
 
 
@@ -260,7 +265,7 @@ def _reachable_surface(mesh, pose, ws, hand, n_surface, rng, placed=None) -> Sur
     distal link in the object.
 
     Given ``placed``, the contacts a finger may use are screened for the laser
-    (:func:`_screen_unlit`): the faced ones, and for each finger still short of them its
+    (:func:`_unlit`): the faced ones, and for each finger still short of them its
     ``_FALLBACK_SCREENED`` best-aligned reachable ones (:func:`_best_aligned`). The contacts left
     unscreened are made unreachable.
     """
@@ -285,11 +290,12 @@ def _lit_surface(mesh, pose, ws, hand, n_surface, rng, placed) -> Surface:
     reach asked only of the contacts whose tiers the result keeps (:func:`_reach_some`).
 
     A round's contacts are asked first of the fingers they face inward for (only those can be in
-    the facing tier), then the faced ones of every finger; a finger still short at the end is asked
-    of every contact (its fallback picks among them all), and the fallback contacts of every finger.
-    The pairs never asked end unreachable, as the contacts neither faced nor in a fallback do. The
-    rim is marked once, at the end: the pairs asked after the rounds face no finger inward, so the
-    faced pairs are the rounds' that the laser lights.
+    the facing tier), then, once the laser has screened the faced ones, the lit ones of every finger;
+    a finger still short at the end is asked of every contact (its fallback picks among them all),
+    and the lit fallback contacts of every finger. The pairs never asked end unreachable, as the
+    contacts unlit, or neither faced nor in a fallback, do. The rim is marked once, at the end: the
+    pairs asked after the rounds face no finger inward, so the faced pairs are the rounds' that the
+    laser lights.
     """
     rounds, targets, asked = [], [], []
     for _ in range(_SURFACE_ROUNDS):
@@ -298,8 +304,10 @@ def _lit_surface(mesh, pose, ws, hand, n_surface, rng, placed) -> Surface:
         inward = _faces_inward(ws, surface.normals)
         _reach_some(ws, targets[-1], surface, inward, inward)
         faced = (surface.tiers == FACING).any(axis=0)
-        _reach_some(ws, targets[-1], surface, faced & ~inward, inward)
-        rounds.append(_screen_unlit(hand, placed, surface, faced))
+        surface = _unreachable(surface, _unlit(hand, placed, surface, faced))
+        lit = (surface.tiers == FACING).any(axis=0)
+        _reach_some(ws, targets[-1], surface, lit & ~inward, inward)
+        rounds.append(surface)
         asked.append((inward, inward | faced))
         if _enough_rounds(rounds):
             break
@@ -316,11 +324,10 @@ def _lit_surface(mesh, pose, ws, hand, n_surface, rng, placed) -> Surface:
     for i in np.flatnonzero(short):
         fallback[_best_aligned(surface.tiers[i], surface.alignment[i], _FALLBACK_SCREENED)] = True
     fallback &= ~faced
-    _reach_some(ws, targets, surface, fallback & ~done, inward)
-    surface = _screen_unlit(hand, placed, surface, fallback)
-    tiers = surface.tiers.copy()
-    tiers[:, ~(faced | fallback)] = UNREACHABLE
-    return _mark_rim(ws, hand, surface._replace(tiers=tiers))
+    unlit = _unlit(hand, placed, surface, fallback)
+    surface = _unreachable(surface, unlit | ~(faced | fallback))
+    _reach_some(ws, targets, surface, fallback & ~unlit & ~done, inward)
+    return _mark_rim(ws, hand, surface)
 
 
 class Triples(NamedTuple):
