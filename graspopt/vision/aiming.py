@@ -1003,9 +1003,10 @@ def _grid_beams(hand, frame: str, dofs, grid):
 _GRID_BEAMS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 
 
-# Points per block of :func:`_nearest_beams`: its (block, m) temporaries stay within the CPU's cache
-# (and below the allocator's threshold for fresh pages) instead of streaming megabytes per product.
-_BEAM_BLOCK = 64
+# Points per block of :func:`_nearest_beams` at most: its (block, beams kept) temporaries stay within
+# the CPU's cache instead of streaming megabytes per product, and the blocks are few (each costs a
+# dozen NumPy calls; the screen asks ~130 points a call).
+_BEAM_BLOCK = 128
 
 
 def _nearest_beams(points, normals, origins, axes, grazing_deg, max_miss_deg=180.0):
@@ -1031,7 +1032,8 @@ def _nearest_beams(points, normals, origins, axes, grazing_deg, max_miss_deg=180
     oa = (origins * axes).sum(axis=1)
     cos_grazing = np.cos(np.radians(grazing_deg))
     ranked = _beams_within(points, blocks, origins, axes, o2, oa, np.radians(max_miss_deg))
-    for block, beams in zip(blocks, ranked, strict=True):
+    for block, kept in zip(blocks, ranked, strict=True):
+        beams = np.flatnonzero(kept)
         if beams.size == 0:
             continue
         p, nrm, o, a = points[block], normals[block], origins[beams], axes[beams]
@@ -1068,9 +1070,9 @@ def _point_blocks(points, size: int) -> list[np.ndarray]:
     return blocks
 
 
-def _beams_within(points, blocks, origins, axes, o2, oa, half_angle: float) -> list[np.ndarray]:
-    """For each block of :func:`_nearest_beams`, the beams that may pass within ``half_angle``
-    (radians) of one of its points.
+def _beams_within(points, blocks, origins, axes, o2, oa, half_angle: float) -> np.ndarray:
+    """``(n_blocks, m) bool``: for each block of :func:`_nearest_beams`, the beams that may pass
+    within ``half_angle`` (radians) of one of its points.
 
     A point ``p`` within ``r`` of the block's centre ``c`` is seen from the beam's origin ``o`` at
     most ``beta = asin(r / |c - o|)`` from ``c``, so a beam whose axis lies more than
@@ -1078,17 +1080,18 @@ def _beams_within(points, blocks, origins, axes, o2, oa, half_angle: float) -> l
     beams with ``cos(c - o, axis) >= cos(half_angle + beta)`` (less a rounding margin), and all of
     them where ``half_angle + beta`` reaches 90 degrees (the cosine's bound no longer monotonic).
     """
-    centres = np.array([0.5 * (points[b].min(axis=0) + points[b].max(axis=0)) for b in blocks])
-    radii = np.array(
-        [np.sqrt(((points[b] - c) ** 2).sum(axis=1).max()) for b, c in zip(blocks, centres, strict=True)]
-    )
+    sizes = np.array([len(b) for b in blocks])
+    starts = np.cumsum(sizes) - sizes
+    grouped = points[np.concatenate(blocks)]
+    centres = 0.5 * (np.minimum.reduceat(grouped, starts) + np.maximum.reduceat(grouped, starts))
+    offsets = ((grouped - np.repeat(centres, sizes, axis=0)) ** 2).sum(axis=1)
+    radii = np.sqrt(np.maximum.reduceat(offsets, starts))
     # (blocks, m): the distances and cosines from each beam's origin to each block's centre.
     reach = np.sqrt(np.maximum((centres**2).sum(axis=1)[:, None] + o2 - 2.0 * centres @ origins.T, 0.0))
     cos_centre = (centres @ axes.T - oa) / np.maximum(reach, 1e-12)
     sin_beta = np.minimum(radii[:, None] / np.maximum(reach, 1e-12), 1.0)
     cos_bound = np.cos(half_angle) * np.sqrt(1.0 - sin_beta**2) - np.sin(half_angle) * sin_beta
-    keep = (cos_centre >= cos_bound - 1e-9) | (sin_beta >= np.cos(min(half_angle, np.pi / 2)))
-    return [np.flatnonzero(k) for k in keep]
+    return (cos_centre >= cos_bound - 1e-9) | (sin_beta >= np.cos(min(half_angle, np.pi / 2)))
 
 
 _CREASES: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
