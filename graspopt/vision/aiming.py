@@ -1125,7 +1125,13 @@ def crease_distance(mesh, points, crease_deg: float = 20.0, within: float = np.i
             first = np.repeat(np.cumsum(steps + 1) - (steps + 1), steps + 1)
             t = (np.arange(len(edge)) - first) / steps[edge]
             samples = [ends[edge, 0] + t[:, None] * (ends[edge, 1] - ends[edge, 0])]
-        tree = cKDTree(samples[0]) if len(samples[0]) else None
+        # A sliding-midpoint tree with larger leaves: built in half the time of the median-split one
+        # and queried faster on these dense samples; the distances are the same.
+        tree = (
+            cKDTree(samples[0], leafsize=32, balanced_tree=False, compact_nodes=False)
+            if len(samples[0])
+            else None
+        )
         cached = _CREASES[mesh] = (key, tree)
     tree = cached[1]
     if tree is None:
