@@ -289,43 +289,41 @@ def _lit_surface(mesh, pose, ws, hand, n_surface, rng, placed) -> Surface:
     """:func:`_reachable_surface` with vision: the same rounds, tiers and screens, each finger's
     reach asked only of the contacts whose tiers the result keeps (:func:`_reach_some`).
 
-    A round's contacts are asked first of the fingers they face inward for (only those can be in
-    the facing tier), then, once the laser has screened the faced ones, the lit ones of every finger;
-    a finger still short at the end is asked of every contact (its fallback picks among them all),
-    and the lit fallback contacts of every finger. The pairs never asked end unreachable, as the
-    contacts unlit, or neither faced nor in a fallback, do. The rim is marked once, at the end: the
-    pairs asked after the rounds face no finger inward, so the faced pairs are the rounds' that the
-    laser lights.
+    A round's contacts are asked of the fingers they face inward for (only those can be in the
+    facing tier), and the laser screens the faced ones. After the rounds, in one ask, the lit contacts
+    are asked of the other fingers and every contact left of each finger still short (its fallback
+    picks among them all); then the lit fallback contacts of every finger. The pairs never asked end
+    unreachable, as the contacts unlit, or neither faced nor in a fallback, do. The rim is marked
+    once, at the end: the pairs asked after the rounds face no finger inward, so the faced pairs are
+    the rounds' that the laser lights.
     """
-    rounds, targets, asked = [], [], []
+    rounds, targets, inward, faced = [], [], [], []
     for _ in range(_SURFACE_ROUNDS):
         surface = _unreached(ws, *_surface_points(mesh, pose, n_surface, rng))
         targets.append(_fingertip_targets(ws, hand, surface.points, surface.normals))
-        inward = _faces_inward(ws, surface.normals)
-        _reach_some(ws, targets[-1], surface, inward, inward)
-        faced = (surface.tiers == FACING).any(axis=0)
-        surface = _unreachable(surface, _unlit(hand, placed, surface, faced))
-        lit = (surface.tiers == FACING).any(axis=0)
-        _reach_some(ws, targets[-1], surface, lit & ~inward, inward)
-        rounds.append(surface)
-        asked.append((inward, inward | faced))
+        inward.append(_faces_inward(ws, surface.normals))
+        _reach_some(ws, targets[-1], surface, inward[-1], inward[-1])
+        faced.append((surface.tiers == FACING).any(axis=0))
+        rounds.append(_unreachable(surface, _unlit(hand, placed, surface, faced[-1])))
         if _enough_rounds(rounds):
             break
     surface = Surface.concatenate(rounds)
-    targets = np.concatenate(targets, axis=1)
-    inward, done = (np.concatenate(a, axis=1) for a in zip(*asked, strict=True))
-    faced = (surface.tiers == FACING).any(axis=0)  # screened already
+    targets, inward = np.concatenate(targets, axis=1), np.concatenate(inward, axis=1)
+    done = inward | np.concatenate(faced)
+    lit = (surface.tiers == FACING).any(axis=0)
     short = _short_of_facing(surface.tiers)
-    more = np.zeros_like(done)
-    more[short] = ~done[short]
+    # The lit contacts of the fingers they do not face inward for (no more facing ones: the rounds'
+    # stopping rule is settled), and every contact left of the fingers short, in one ask.
+    more = lit & ~inward
+    more[short] |= ~done[short]
     _reach_some(ws, targets, surface, more, inward)
     done |= more
     fallback = np.zeros(len(surface.points), dtype=bool)
     for i in np.flatnonzero(short):
         fallback[_best_aligned(surface.tiers[i], surface.alignment[i], _FALLBACK_SCREENED)] = True
-    fallback &= ~faced
+    fallback &= ~lit
     unlit = _unlit(hand, placed, surface, fallback)
-    surface = _unreachable(surface, unlit | ~(faced | fallback))
+    surface = _unreachable(surface, unlit | ~(lit | fallback))
     _reach_some(ws, targets, surface, fallback & ~unlit & ~done, inward)
     return _mark_rim(ws, hand, surface)
 
