@@ -982,7 +982,7 @@ def laser_reachable(
     idx, best, best_dist = idx[aimed], best[aimed], best_dist[aimed]
     if len(idx):
         start = origins[best]
-        _, hit_distance = ray_caster(mesh).first_hits(start, (points[idx] - start) / best_dist[:, None])
+        _, hit_distance = ray_caster(mesh).first_distances(start, (points[idx] - start) / best_dist[:, None])
         ok[idx] = np.abs(hit_distance - best_dist) <= 1e-3
     return ok
 
@@ -1048,7 +1048,7 @@ def _nearest_beams(points, normals, origins, axes, grazing_deg, max_miss_deg=180
         # Only postures from which the beam meets the surface on its lit side, off grazing, count.
         into = nrm @ o.T
         np.subtract((p * nrm).sum(axis=1)[:, None], into, out=into)
-        np.copyto(cos_miss, -np.inf, where=~(into >= cos_grazing * dist))
+        np.copyto(cos_miss, -np.inf, where=into < cos_grazing * dist)
         k = np.argmax(cos_miss, axis=1)
         rows = np.arange(len(p))
         best[block], best_cos[block], best_dist[block] = beams[k], cos_miss[rows, k], dist[rows, k]
