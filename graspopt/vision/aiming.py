@@ -1080,18 +1080,26 @@ def _beams_within(points, blocks, origins, axes, o2, oa, half_angle: float) -> n
     beams with ``cos(c - o, axis) >= cos(half_angle + beta)`` (less a rounding margin), and all of
     them where ``half_angle + beta`` reaches 90 degrees (the cosine's bound no longer monotonic).
     """
-    sizes = np.array([len(b) for b in blocks])
-    starts = np.cumsum(sizes) - sizes
-    grouped = points[np.concatenate(blocks)]
-    centres = 0.5 * (np.minimum.reduceat(grouped, starts) + np.maximum.reduceat(grouped, starts))
-    offsets = ((grouped - np.repeat(centres, sizes, axis=0)) ** 2).sum(axis=1)
-    radii = np.sqrt(np.maximum.reduceat(offsets, starts))
-    # (blocks, m): the distances and cosines from each beam's origin to each block's centre.
-    reach = np.sqrt(np.maximum((centres**2).sum(axis=1)[:, None] + o2 - 2.0 * centres @ origins.T, 0.0))
-    cos_centre = (centres @ axes.T - oa) / np.maximum(reach, 1e-12)
-    sin_beta = np.minimum(radii[:, None] / np.maximum(reach, 1e-12), 1.0)
-    cos_bound = np.cos(half_angle) * np.sqrt(1.0 - sin_beta**2) - np.sin(half_angle) * sin_beta
-    return (cos_centre >= cos_bound - 1e-9) | (sin_beta >= np.cos(min(half_angle, np.pi / 2)))
+    if len(blocks) == 1:  # the screen's usual call: no grouping
+        centres = 0.5 * (points.min(axis=0) + points.max(axis=0))[None]
+        radii_sq = ((points - centres) ** 2).sum(axis=1).max()[None]
+    else:
+        sizes = np.array([len(b) for b in blocks])
+        starts = np.cumsum(sizes) - sizes
+        grouped = points[np.concatenate(blocks)]
+        centres = 0.5 * (np.minimum.reduceat(grouped, starts) + np.maximum.reduceat(grouped, starts))
+        radii_sq = np.maximum.reduceat(
+            ((grouped - np.repeat(centres, sizes, axis=0)) ** 2).sum(axis=1), starts
+        )
+    radii_sq = radii_sq[:, None]
+    # (blocks, m): with L = |c - o| and r the radius, cos(c - o, axis) >= cos(half_angle + beta) is
+    # (c - o) . axis >= cos(half_angle) sqrt(L^2 - r^2) - sin(half_angle) r, and the bound's 90
+    # degrees is r >= cos(half_angle) L.
+    reach_sq = (centres**2).sum(axis=1)[:, None] + o2 - 2.0 * centres @ origins.T
+    along = centres @ axes.T - oa
+    cos_half, sin_half = np.cos(min(half_angle, np.pi / 2)), np.sin(min(half_angle, np.pi / 2))
+    bound = cos_half * np.sqrt(np.maximum(reach_sq - radii_sq, 0.0)) - sin_half * np.sqrt(radii_sq)
+    return (along >= bound - 1e-9) | (radii_sq >= cos_half**2 * reach_sq)
 
 
 _CREASES: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
