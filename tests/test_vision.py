@@ -1433,6 +1433,12 @@ def test_nearest_beams_agrees_with_every_posture_directly(paper_hand):
         np.testing.assert_array_equal(pruned[1][within], found[1][within])
         np.testing.assert_array_equal(pruned[2][within], found[2][within])
         assert (pruned[1][~within] < np.cos(np.radians(15.0))).all()
+        # A call of one block (the screen's usual size) takes the same bound without the grouping.
+        few = slice(0, 100)
+        single = _nearest_beams(points[few], normals[few], origins, axes, 75.0, 15.0)
+        for got, expected in zip(single, pruned, strict=True):
+            np.testing.assert_array_equal(got[few][within[few]], expected[few][within[few]])
+        assert within[few].sum() > 20 and (single[1][few][~within[few]] < np.cos(np.radians(15.0))).all()
 
 
 def test_laser_reachable_agrees_with_brute_force_screen(paper_hand):
@@ -1459,7 +1465,10 @@ def test_laser_reachable_agrees_with_brute_force_screen(paper_hand):
 
 
 def test_crease_distance_within_bounds_the_search():
-    """Asked ``within`` a distance, the crease distance is the full search's below it and inf beyond."""
+    """Asked ``within`` a distance, the crease distance is the full search's below it and inf beyond;
+    the full search is the distance to the box's edges to the creases' sampling (0.25 mm)."""
+    import itertools
+
     from graspopt.vision.aiming import crease_distance
 
     mesh = trimesh.creation.box(extents=(0.04, 0.03, 0.02))
@@ -1470,6 +1479,14 @@ def test_crease_distance_within_bounds_the_search():
     assert 50 < near.sum() < 450
     np.testing.assert_array_equal(bounded[near], full[near])
     assert np.isinf(bounded[~near]).all()
+    # Against the box's 12 edges themselves: the samples every 0.5 mm put the answer within 0.25 mm.
+    corners = np.array(list(itertools.product(*[(-e / 2, e / 2) for e in (0.04, 0.03, 0.02)])))
+    edges = [(a, b) for a, b in itertools.combinations(corners, 2) if np.count_nonzero(a != b) == 1]
+    exact = np.full(len(points), np.inf)
+    for a, b in edges:
+        t = np.clip((points - a) @ (b - a) / ((b - a) @ (b - a)), 0.0, 1.0)
+        exact = np.minimum(exact, np.linalg.norm(points - (a + t[:, None] * (b - a)), axis=1))
+    assert (full >= exact - 1e-12).all() and (full - exact).max() <= 0.25e-3 + 1e-12
 
 
 def test_vision_surface_asks_reach_only_where_kept_and_keeps_what_the_full_tiers_give(paper_hand):
