@@ -986,13 +986,15 @@ def laser_reachable(
         ok = near >= crease_clearance
     idx = np.flatnonzero(ok)
     min_cos = np.cos(np.radians(max_miss_deg))
-    best, best_cos, best_dist = _nearest_beams(points[idx], normals[idx], origins, axes, grazing_deg)
+    best, best_cos, best_dist = _nearest_beams(
+        points[idx], normals[idx], origins, axes, grazing_deg, max_miss_deg
+    )
     aimed = (best_cos >= min_cos) & (best_dist >= min_range)
     ok[idx[~aimed]] = False
     idx, best, best_dist = idx[aimed], best[aimed], best_dist[aimed]
     if len(idx):
         start = origins[best]
-        _, hit_distance = ray_caster(mesh).first_hits(start, (points[idx] - start) / best_dist[:, None])
+        _, hit_distance = ray_caster(mesh).first_distances(start, (points[idx] - start) / best_dist[:, None])
         ok[idx] = np.abs(hit_distance - best_dist) <= 1e-3
     return ok
 
@@ -1013,42 +1015,103 @@ def _grid_beams(hand, frame: str, dofs, grid):
 _GRID_BEAMS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 
 
-# Points per block of :func:`_nearest_beams`: its (block, m) temporaries stay within the CPU's cache
-# (and below the allocator's threshold for fresh pages) instead of streaming megabytes per product.
-_BEAM_BLOCK = 64
+# Points per block of :func:`_nearest_beams` at most: its (block, beams kept) temporaries stay within
+# the CPU's cache instead of streaming megabytes per product, and the blocks are few (each costs a
+# dozen NumPy calls; the screen asks ~130 points a call).
+_BEAM_BLOCK = 128
 
 
-def _nearest_beams(points, normals, origins, axes, grazing_deg):
+def _nearest_beams(points, normals, origins, axes, grazing_deg, max_miss_deg=180.0):
     """For each point ``(n, 3)``, the laser posture (of ``origins, axes (m, 3)``) whose beam passes
     nearest it by angle, among those lighting it from its lit side within ``grazing_deg``.
 
-    Returns ``best (n,) int``, the cosine of that angle ``(n,)`` (``-inf`` where no posture lights
-    the point) and the distance from that posture ``(n,)``.
+    Only the beams that pass within ``max_miss_deg`` of a point are ranked for it: the points go in
+    compact blocks (:func:`_point_blocks`), and a beam is left out of a block when its angle to the
+    block's bounding sphere (centre ``c``, radius ``r``) exceeds ``max_miss_deg + asin(r / |c - o|)``,
+    which bounds its angle to every point of the block. Where the nearest beam misses by less than
+    ``max_miss_deg`` the answer is the full search's (the same products, element by element, on the
+    beams kept, in their order); elsewhere its cosine is below ``cos(max_miss_deg)``.
+
+    Returns ``best (n,) int``, the cosine of that angle ``(n,)`` (``-inf`` where no posture ranked
+    lights the point) and the distance from that posture ``(n,)``.
     """
     n = len(points)
-    best, best_cos, best_dist = np.zeros(n, dtype=int), np.empty(n), np.empty(n)
-    o2 = (origins**2).sum(axis=1)[None]
-    oa = (origins * axes).sum(axis=1)[None]
+    best, best_cos, best_dist = np.zeros(n, dtype=int), np.full(n, -np.inf), np.zeros(n)
+    blocks = _point_blocks(points, _BEAM_BLOCK)
+    if not blocks:
+        return best, best_cos, best_dist
+    o2 = (origins**2).sum(axis=1)
+    oa = (origins * axes).sum(axis=1)
     cos_grazing = np.cos(np.radians(grazing_deg))
-    for start in range(0, n, _BEAM_BLOCK):
-        p, nrm = points[start : start + _BEAM_BLOCK], normals[start : start + _BEAM_BLOCK]
+    ranked = _beams_within(points, blocks, origins, axes, o2, oa, np.radians(max_miss_deg))
+    for block, kept in zip(blocks, ranked, strict=True):
+        beams = np.flatnonzero(kept)
+        if beams.size == 0:
+            continue
+        p, nrm, o, a = points[block], normals[block], origins[beams], axes[beams]
         # The (k, m) products of d = p - o with the axes, the normals and itself, as matrix products.
         # In place where a temporary would do (the same operations in the same order).
-        dist = (p**2).sum(axis=1)[:, None] + o2
-        dist -= 2.0 * p @ origins.T
+        dist = (p**2).sum(axis=1)[:, None] + o2[beams][None]
+        dist -= 2.0 * p @ o.T
         np.sqrt(np.maximum(dist, 0.0, out=dist), out=dist)
-        cos_miss = p @ axes.T
-        cos_miss -= oa
+        cos_miss = p @ a.T
+        cos_miss -= oa[beams][None]
         cos_miss /= np.maximum(dist, 1e-12)
         # Only postures from which the beam meets the surface on its lit side, off grazing, count.
-        into = nrm @ origins.T
+        into = nrm @ o.T
         np.subtract((p * nrm).sum(axis=1)[:, None], into, out=into)
-        np.copyto(cos_miss, -np.inf, where=~(into >= cos_grazing * dist))
+        np.copyto(cos_miss, -np.inf, where=into < cos_grazing * dist)
         k = np.argmax(cos_miss, axis=1)
         rows = np.arange(len(p))
-        block = slice(start, start + len(p))
-        best[block], best_cos[block], best_dist[block] = k, cos_miss[rows, k], dist[rows, k]
+        best[block], best_cos[block], best_dist[block] = beams[k], cos_miss[rows, k], dist[rows, k]
     return best, best_cos, best_dist
+
+
+def _point_blocks(points, size: int) -> list[np.ndarray]:
+    """Indices of ``points`` ``(n, 3)`` in spatially compact blocks of at most ``size``: halved at
+    the median along their widest extent until small enough."""
+    pending, blocks = [np.arange(len(points))] if len(points) else [], []
+    while pending:
+        idx = pending.pop()
+        if len(idx) <= size:
+            blocks.append(idx)
+            continue
+        along = points[idx]
+        order = idx[np.argsort(along[:, np.argmax(np.ptp(along, axis=0))], kind="stable")]
+        pending += [order[len(order) // 2 :], order[: len(order) // 2]]
+    return blocks
+
+
+def _beams_within(points, blocks, origins, axes, o2, oa, half_angle: float) -> np.ndarray:
+    """``(n_blocks, m) bool``: for each block of :func:`_nearest_beams`, the beams that may pass
+    within ``half_angle`` (radians) of one of its points.
+
+    A point ``p`` within ``r`` of the block's centre ``c`` is seen from the beam's origin ``o`` at
+    most ``beta = asin(r / |c - o|)`` from ``c``, so a beam whose axis lies more than
+    ``half_angle + beta`` from ``c - o`` misses every point by more than ``half_angle``. Kept: the
+    beams with ``cos(c - o, axis) >= cos(half_angle + beta)`` (less a rounding margin), and all of
+    them where ``half_angle + beta`` reaches 90 degrees (the cosine's bound no longer monotonic).
+    """
+    if len(blocks) == 1:  # the screen's usual call: no grouping
+        centres = 0.5 * (points.min(axis=0) + points.max(axis=0))[None]
+        radii_sq = ((points - centres) ** 2).sum(axis=1).max()[None]
+    else:
+        sizes = np.array([len(b) for b in blocks])
+        starts = np.cumsum(sizes) - sizes
+        grouped = points[np.concatenate(blocks)]
+        centres = 0.5 * (np.minimum.reduceat(grouped, starts) + np.maximum.reduceat(grouped, starts))
+        radii_sq = np.maximum.reduceat(
+            ((grouped - np.repeat(centres, sizes, axis=0)) ** 2).sum(axis=1), starts
+        )
+    radii_sq = radii_sq[:, None]
+    # (blocks, m): with L = |c - o| and r the radius, cos(c - o, axis) >= cos(half_angle + beta) is
+    # (c - o) . axis >= cos(half_angle) sqrt(L^2 - r^2) - sin(half_angle) r, and the bound's 90
+    # degrees is r >= cos(half_angle) L.
+    reach_sq = (centres**2).sum(axis=1)[:, None] + o2 - 2.0 * centres @ origins.T
+    along = centres @ axes.T - oa
+    cos_half, sin_half = np.cos(min(half_angle, np.pi / 2)), np.sin(min(half_angle, np.pi / 2))
+    bound = cos_half * np.sqrt(np.maximum(reach_sq - radii_sq, 0.0)) - sin_half * np.sqrt(radii_sq)
+    return (along >= bound - 1e-9) | (radii_sq >= cos_half**2 * reach_sq)
 
 
 _CREASES: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
@@ -1082,7 +1145,13 @@ def crease_distance(mesh, points, crease_deg: float = 20.0, within: float = np.i
             first = np.repeat(np.cumsum(steps + 1) - (steps + 1), steps + 1)
             t = (np.arange(len(edge)) - first) / steps[edge]
             samples = [ends[edge, 0] + t[:, None] * (ends[edge, 1] - ends[edge, 0])]
-        tree = cKDTree(samples[0]) if len(samples[0]) else None
+        # A sliding-midpoint tree with larger leaves: built in half the time of the median-split one
+        # and queried faster on these dense samples; the distances are the same.
+        tree = (
+            cKDTree(samples[0], leafsize=32, balanced_tree=False, compact_nodes=False)
+            if len(samples[0])
+            else None
+        )
         cached = _CREASES[mesh] = (key, tree)
     tree = cached[1]
     if tree is None:
