@@ -579,7 +579,7 @@ def test_measure_contact_with_the_known_normal_measures_as_without(paper_hand):
     from graspopt.vision import measure_contact
 
     box, centre = held_box(paper_hand)
-    target = centre + [0.0, 0.015, 0.0]  # the centre of the face towards +y
+    target = centre + np.array([0.0, 0.015, 0.0])  # the centre of the face towards +y
     found = measure_contact(paper_hand, target, box, rng=3)
     given = measure_contact(paper_hand, target, box, rng=3, normal=[0.0, -1.0, 0.0])
     assert found[0] is not None and found[0].valid, found[2]
@@ -863,7 +863,7 @@ def test_a_fingertip_that_cannot_move_back_turns_a_joint_instead(paper_hand):
     q[dofs] = (-1.5177, -0.5287, 1.3347)
     tip = paper_hand.fingertip_positions(q)[2]
     box = trimesh.creation.box(extents=(0.03, 0.03, 0.02))
-    box.apply_translation(tip + [0.0, 0.0, 0.009 + 0.01])  # its bottom face on the tip sphere
+    box.apply_translation(tip + np.array([0.0, 0.0, 0.009 + 0.01]))  # its bottom face on the tip sphere
     for step in (0.02, 0.01):
         assert move_tip(paper_hand, q, "finger3", tip - [0.0, 0.0, step]) is None
     backed = back_off_fingers(paper_hand, q, box, standoff=0.02)
