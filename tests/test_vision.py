@@ -1230,6 +1230,18 @@ def _iterative_pointing(monkeypatch):
     monkeypatch.setattr(SensorChain, "pan_tilt", property(lambda self: False))
 
 
+def test_the_chains_cross_product_is_numpys_bit_for_bit():
+    """The closed form's cross products (without np.cross's overhead) are np.cross's values exactly,
+    broadcast the same way, over magnitudes from 1e-8 to 1e8."""
+    from graspopt.vision.chain import _cross_rows
+
+    rng = np.random.default_rng(1)
+    for shape_a, shape_b in (((3,), (5, 3)), ((3,), (4, 2, 3)), ((7, 3), (7, 3)), ((1, 2, 3), (6, 2, 3))):
+        a = rng.normal(size=shape_a) * 10.0 ** rng.integers(-8, 8, size=shape_a)
+        b = rng.normal(size=shape_b) * 10.0 ** rng.integers(-8, 8, size=shape_b)
+        np.testing.assert_array_equal(_cross_rows(a, b), np.cross(a, b))
+
+
 @pytest.mark.parametrize("finger", ["laser", "eye"])
 def test_pointing_roots_put_the_axis_through_the_target(paper_hand, finger, monkeypatch):
     """The closed-form roots on 250 targets (both branches, near the bend's limits, behind the frame,

@@ -23,6 +23,14 @@ import weakref
 import numpy as np
 
 
+def _cross_rows(a, b):
+    """``np.cross(a, b)`` of ``(..., 3)`` arrays (broadcast), by the same products and differences
+    bit for bit, without its per-call overhead (two thirds of a one-target :meth:`pointing_roots`)."""
+    a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
+    b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
+    return np.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], axis=-1)
+
+
 def _rotations(axis, angles):
     """Rotations ``(s, 3, 3)`` by ``angles (s,)`` about the unit ``axis (3,)`` (Rodrigues)."""
     K = np.array([[0.0, -axis[2], axis[1]], [axis[2], 0.0, -axis[0]], [-axis[1], axis[0], 0.0]])
@@ -151,7 +159,7 @@ class SensorChain:
         u = targets - c1
         along_ring = np.outer(u @ w1, w1)
         across = u - along_ring
-        w1_u = np.cross(w1, u)
+        w1_u = _cross_rows(w1, u)
         A, B, C = across @ w2, -(w1_u @ w2), (b - c1 - along_ring) @ w2
         rho = np.hypot(A, B)
         with np.errstate(invalid="ignore", divide="ignore"):
@@ -162,7 +170,7 @@ class SensorChain:
         v = moved - b
         v /= np.linalg.norm(v, axis=2, keepdims=True)
         # The angle about omega_2 from z to +-v: atan2(omega_2 . (z x v), z . v), and pi past it.
-        bend = np.arctan2(np.cross(z_ref, v) @ w2, v @ z_ref)  # (n, 2)
+        bend = np.arctan2(_cross_rows(z_ref, v) @ w2, v @ z_ref)  # (n, 2)
         roots = np.empty((len(targets), 2, 2, 2))
         roots[..., 0] = rings[..., None]
         roots[:, :, 0, 1], roots[:, :, 1, 1] = bend, bend + np.pi
