@@ -1029,6 +1029,8 @@ def test_placed_copy_shares_its_originals_scene_and_creases():
     np.testing.assert_array_equal(shared[2], own[2])
     assert (shared[2] >= 0).sum() > 100
     np.testing.assert_allclose(shared[1], own[1], atol=1e-12)
+    # Its face normals, computed from its vertices without trimesh's caches: trimesh's own, bit for bit.
+    np.testing.assert_array_equal(ray_caster(placed).face_normals, placed.face_normals)
     points = placed.sample(100)
     np.testing.assert_allclose(crease_distance(placed, points), crease_distance(plain, points), atol=1e-12)
     placed.vertices[0] += 1e-3
@@ -1324,6 +1326,30 @@ def test_hand_occluders_are_closed_as_their_unchecked_ray_scene_assumes(name):
         assert occluders.is_watertight and len(occluders.faces) > 100
         assert np.isfinite(occluders.vertices).all()
         assert ray_caster(occluders) is ray_caster(occluders)
+
+
+def test_occluders_ray_scene_from_arrays_is_the_one_trimesh_would_build(paper_hand):
+    """The occluders' caster, built from their arrays alone (ray_caster's ``closed``), has the face
+    normals, scene scaling and hits, bit for bit, of one built through trimesh's caches."""
+    from graspopt.vision import hand_occluders
+    from graspopt.vision.rays import ray_caster
+
+    occluders = hand_occluders(paper_hand, finger1_aside(paper_hand))
+    fast = ray_caster(occluders)
+    reference = RayCaster(trimesh.Trimesh(occluders.vertices.copy(), occluders.faces.copy(), process=False))
+    np.testing.assert_array_equal(fast.face_normals, reference.face_normals)
+    np.testing.assert_array_equal(fast.face_corners, reference.face_corners)
+    scenes = fast._first.__self__, reference._first.__self__  # the embree scenes' float32 framing
+    assert scenes[0].scale == scenes[1].scale
+    np.testing.assert_array_equal(scenes[0].origin, scenes[1].origin)
+    rng = np.random.default_rng(3)
+    origins = occluders.centroid + rng.normal(scale=0.1, size=(300, 3))
+    directions = occluders.centroid - origins + rng.normal(scale=0.02, size=(300, 3))
+    directions /= np.linalg.norm(directions, axis=1, keepdims=True)
+    tri, distance = fast.first_distances(origins, directions)
+    assert (tri >= 0).sum() > 100
+    for got, expected in zip((tri, distance), reference.first_distances(origins, directions), strict=True):
+        np.testing.assert_array_equal(got, expected)
 
 
 def test_aimings_reuse_what_the_grasping_fingers_do_not_change(paper_hand, monkeypatch):

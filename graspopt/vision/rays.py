@@ -27,7 +27,8 @@ class RayCaster:
     Warns (``RuntimeWarning``) when only trimesh's pure-Python backend is available.
     """
 
-    def __init__(self, mesh, _rigid_copy_of=None):
+    def __init__(self, mesh, _rigid_copy_of=None, _from_arrays: bool = False):
+        vertices, faces = np.asarray(mesh.vertices, dtype=np.float64), np.asarray(mesh.faces)
         if _rigid_copy_of is not None:
             # A rigid copy (:func:`placed_copy`) asks its original's scene, the rays moved into the
             # original's frame: x_original = R^T (x - t), which is (x - t) @ R row by row.
@@ -38,7 +39,8 @@ class RayCaster:
             # trimesh's embree intersector re-validates its cached scene (a hash of the mesh) on
             # every query; embreex's own scene, built as trimesh builds it, skips that. It keeps no
             # reference to the mesh, so the cache of casters by mesh lets both go together.
-            self._first = _EmbreeScene(mesh).first_triangles
+            scale = _bounds_diagonal(vertices, faces) if _from_arrays else float(mesh.scale)
+            self._first = _EmbreeScene(vertices, faces, scale).first_triangles
         else:
             self._first = mesh.ray.intersects_first
             warnings.warn(
@@ -46,9 +48,15 @@ class RayCaster:
                 RuntimeWarning,
                 stacklevel=3,
             )
-        self.face_normals = np.asarray(mesh.face_normals)
+        # A rigid copy's and a mesh made from arrays have no normals but their faces' (trimesh
+        # computes them from the vertices on first use): computed here without trimesh's caches. A
+        # mesh from elsewhere may carry its file's normals: trimesh's.
+        if _rigid_copy_of is not None or _from_arrays:
+            self.face_normals = _face_normals(vertices, faces)
+        else:
+            self.face_normals = np.asarray(mesh.face_normals)
         # Each face's first corner: a point of its plane, for the float64 hit distance.
-        self.face_corners = np.asarray(mesh.vertices)[np.asarray(mesh.faces)[:, 0]]
+        self.face_corners = vertices[faces[:, 0]]
 
     def first_hits(self, origins, directions, faces: bool = False):
         """First intersection of each ray with the mesh.
@@ -93,6 +101,34 @@ class RayCaster:
         return tri, distance
 
 
+def _face_normals(vertices, faces) -> np.ndarray:
+    """Unit normals ``(m, 3)`` of the faces, as ``trimesh.Trimesh.face_normals`` computes them from the
+    vertices (the same operations, so the same bits; zero rows for faces without area)."""
+    from trimesh.triangles import normals
+
+    unit, valid = normals(triangles=vertices[faces])
+    if valid.all():
+        return unit
+    padded = np.zeros((len(faces), 3))
+    padded[valid] = unit
+    return padded
+
+
+def _bounds_diagonal(vertices, faces) -> float:
+    """The diagonal of the bounding box of the vertices that faces use, as ``trimesh.Trimesh.scale``
+    computes it (1.0 when there is none or it is below trimesh's zero tolerance)."""
+    from trimesh.constants import tol
+
+    referenced = np.zeros(len(vertices), dtype=bool)
+    referenced[faces] = True
+    used = vertices[referenced]
+    if len(used) == 0:
+        return 1.0
+    extents = np.ptp(np.array([used.min(axis=0), used.max(axis=0)]), axis=0)
+    scale = float((extents**2).sum() ** 0.5)
+    return 1.0 if scale < tol.zero else scale
+
+
 @functools.lru_cache(maxsize=1)
 def _embree_device():
     """The process's embree device, shared by every :class:`_EmbreeScene`."""
@@ -104,22 +140,22 @@ def _embree_device():
 class _EmbreeScene:
     """embreex's ray scene of a mesh, as :class:`trimesh.ray.ray_pyembree.RayMeshIntersector` builds
     it (float32 vertices re-centred on their minimum and scaled to a box of 100 units, for the
-    precision of small meshes), queried through embreex's public API."""
+    precision of small meshes), queried through embreex's public API. ``scale``: the mesh's
+    ``trimesh.Trimesh.scale``, the diagonal of its bounding box."""
 
-    def __init__(self, mesh):
+    def __init__(self, vertices, faces, scale: float):
         from embreex import rtcore_scene
         from embreex.mesh_construction import TriangleMesh
 
-        vertices = np.asarray(mesh.vertices, dtype=np.float64)
         self.origin = vertices.min(axis=0)
-        self.scale = 100.0 / float(mesh.scale)
+        self.scale = 100.0 / scale
         # One embree device for every scene: embreex makes a device (and its thread pool) per
         # scene otherwise, and a planning session's hundreds of scenes exhausted the process.
         self.scene = rtcore_scene.EmbreeScene(_embree_device())
         TriangleMesh(
             scene=self.scene,
             vertices=((vertices - self.origin) * self.scale).astype(np.float32),
-            indices=np.asarray(mesh.faces).astype(np.int32),
+            indices=faces.astype(np.int32),
         )
 
     def first_triangles(self, origins, directions) -> np.ndarray:
@@ -136,8 +172,10 @@ def ray_caster(mesh, *, closed: bool = False) -> RayCaster:
     per version of the mesh's data and ray backend, so repeated measurements skip both. A rigid copy
     made by :func:`placed_copy`, unchanged since, queries its original's scene instead.
 
-    ``closed=True`` skips the check for a mesh that is closed and finite by construction (the hand's
-    occluders, :func:`graspopt.vision.hand_occluders`: a new one for each posture of the fingers)."""
+    ``closed=True`` is for a mesh made from arrays that is closed and finite by construction (the hand's
+    occluders, :func:`graspopt.vision.hand_occluders`: a new one for each posture of the fingers): the
+    check is skipped and the caster built from its vertices and faces alone, without trimesh's
+    caches (the same normals and scene, in a third of the time)."""
     if not hasattr(mesh, "ray"):
         raise GraspError(f"mesh must be a trimesh.Trimesh, got {type(mesh).__name__}")
     key = (hash(mesh), id(mesh.ray))
@@ -148,7 +186,7 @@ def ray_caster(mesh, *, closed: bool = False) -> RayCaster:
     if original is None:
         if not closed:
             check_mesh(mesh)
-        caster = RayCaster(mesh)
+        caster = RayCaster(mesh, _from_arrays=closed)
     else:
         caster = RayCaster(mesh, _rigid_copy_of=(ray_caster(original[0]), original[1]))
     _CASTERS[mesh] = (key, caster)
