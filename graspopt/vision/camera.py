@@ -181,10 +181,14 @@ def as_camera(camera) -> Camera:
     """``camera``, or :meth:`Camera.default` when it is None; a :class:`GraspError` when it is not a
     :class:`Camera`."""
     if camera is None:
-        return Camera.default()
+        return _DEFAULT_CAMERA
     if not isinstance(camera, Camera):
         raise GraspError(f"camera must be a graspopt.Camera, got {type(camera).__name__}")
     return camera
+
+
+# Camera.default(), made once (a Camera is immutable; validating one per measurement was measurable).
+_DEFAULT_CAMERA = Camera.default()
 
 
 def rig_poses(target, direction, distance: float, baseline: float, roll: float = 0.0):

@@ -38,6 +38,7 @@ camera meets the surface at a grazing angle.
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, field, replace
 from typing import NamedTuple
@@ -64,6 +65,10 @@ REASONS = (
     "grazing",
     "uncertain",
 )
+
+# The error models when none is given (immutable, so made once): measure_cross's and measure_with_hand's.
+_EXACT = SensorErrors.exact()
+_DEFAULT_ERRORS = SensorErrors()
 
 
 @dataclass(frozen=True)
@@ -377,6 +382,7 @@ def measure_cross(
     max_angle_std_deg: float = 1.5,
     _actual=None,
     _pose_terms=None,
+    _rigid_poses: bool = False,
 ) -> CrossMeasurement:
     """Simulate one cross-laser measurement and estimate range, point and inward normal.
 
@@ -445,10 +451,13 @@ def measure_cross(
         When embreex is missing and trimesh's pure-Python ray backend is used (slow).
     """
     caster = ray_caster(mesh)
-    T_L = as_pose(laser_pose, "laser_pose")
-    T_C = as_pose(camera_pose, "camera_pose")
+    if _rigid_poses:  # the hand's forward kinematics (measure_with_hand): rigid by construction
+        T_L, T_C = laser_pose, camera_pose
+    else:
+        T_L = as_pose(laser_pose, "laser_pose")
+        T_C = as_pose(camera_pose, "camera_pose")
     camera = as_camera(camera)
-    errors = as_sensor_errors(errors, SensorErrors.exact())
+    errors = as_sensor_errors(errors, _EXACT)
     if noise_px is not None:
         errors = replace(errors, stripe_px=as_real(noise_px, "noise_px", low=0.0))
     as_real(window, "window", low=0.0, low_open=True)
@@ -622,13 +631,17 @@ def _stripe_pixels(caster, blockers, T_L, T_C, camera, errors, window, fan_deg, 
     return pixels, sigma, which, k_centre
 
 
+@functools.lru_cache(maxsize=8)
 def _calibration_terms(errors: SensorErrors):
-    """Twist columns ``(6, 12)`` for the laser and the camera: each device's own 6 calibration errors."""
+    """Twist columns ``(6, 12)`` for the laser and the camera: each device's own 6 calibration errors
+    (read-only; made once per error model, which a planner keeps)."""
     if errors.calibration_mm == 0 and errors.calibration_deg == 0:
         return None
     per_device = np.diag(errors.calibration_sigma())
     laser = np.hstack([per_device, np.zeros((6, 6))])
     cam = np.hstack([np.zeros((6, 6)), per_device])
+    for columns in (laser, cam):
+        columns.setflags(write=False)
     return laser, cam
 
 
@@ -734,7 +747,7 @@ def measure_with_hand(
     from .occlusion import hand_occluders
 
     laser_frame, camera_frame = sensor_frames(hand)
-    errors = as_sensor_errors(errors, SensorErrors())
+    errors = as_sensor_errors(errors, _DEFAULT_ERRORS)
     gen = _rng(rng)
     q = hand.check_q(q)
     T_L, T_C = hand.frame_pose(q, laser_frame), hand.frame_pose(q, camera_frame)
@@ -756,6 +769,7 @@ def measure_with_hand(
         occluders=hand_occluders(hand, q) if self_occlusion else None,
         _actual=actual,
         _pose_terms=terms,
+        _rigid_poses=True,
         **options,
     )
 

@@ -20,6 +20,8 @@ from ..hand import thread_data
 
 _LOCAL_MESHES: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 _POSED: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+# Per hand, the q-indices (k,) of the sensing fingers' joints.
+_SENSING_Q: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 # Configurations whose occluder meshes are kept per hand (a planner revisits a few at a time).
 _POSED_CACHE = 16
 
@@ -103,9 +105,11 @@ def hand_occluders(hand, q):
     from .rays import ray_caster
 
     q = as_hand(hand).check_q(q)
-    sensing = _sensing_joints(hand)
-    for joint in sensing:  # the key ignores the sensing fingers' joints
-        q[hand.model.idx_qs[joint]] = 0.0
+    sensing_q = _SENSING_Q.get(hand)
+    if sensing_q is None:
+        sensing_q = np.array([hand.model.idx_qs[j] for j in sorted(_sensing_joints(hand))], dtype=int)
+        _SENSING_Q[hand] = sensing_q
+    q[sensing_q] = 0.0  # the key ignores the sensing fingers' joints
     per_hand = _POSED.setdefault(hand, {})
     key = q.tobytes()
     if key in per_hand:
