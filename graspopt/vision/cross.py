@@ -669,22 +669,27 @@ def _pose_jacobians(caster, rays, which, T_L, T_C, fits, weights, selections):
     scale = np.einsum("bki,bi->bk", n_plane, o - c) / np.einsum("bki,bki->bk", d, n_plane)
     pts = c[:, None] + scale[..., None] * d
     local = (pts - o[:, None]) @ R_L  # (n, k, 3)
-    ranges, slopes = np.empty((n, 2)), np.empty((n, 2))
+    # Each stripe's refit in its pass-2 frame; the two stripes' (n, 3, 3) systems solved in one call
+    # and the crossing found for both at once, stripe-major (2, n) (element by element as one by one).
+    angles = [fits[k].frame[1] for k in (0, 1)]
+    c0, phi = np.array([[fits[k].frame[0]] for k in (0, 1)]), np.array([[a] for a in angles])  # (2, 1)
+    cp, sp = np.array([[math.cos(a)] for a in angles]), np.array([[math.sin(a)] for a in angles])
+    systems, rhs = [], []
     for k in (0, 1):
-        idx = selections[k]
-        c0, phi = fits[k].frame
-        cp, sp = math.cos(phi), math.sin(phi)
-        u, w = local[:, idx, k], local[:, idx, 2] - c0
-        xi, eta = cp * u + sp * w, cp * w - sp * u
-        A = np.stack([np.ones_like(xi), xi, xi * xi], axis=2)  # (n, m, 3)
-        normal_matrix, rhs = A.transpose(0, 2, 1) @ A, A.transpose(0, 2, 1) @ eta[..., None]
-        e0, e1, e2 = np.linalg.solve(normal_matrix, rhs)[..., 0].T
-        xi0 = np.zeros(n)
-        for _ in range(4):
-            xi0 = (e0 + e1 * xi0 + e2 * xi0**2) * sp / cp
-        eta0 = e0 + e1 * xi0 + e2 * xi0**2
-        ranges[:, k] = c0 + sp * xi0 + cp * eta0
-        slopes[:, k] = np.tan(phi + np.arctan(e1 + 2.0 * e2 * xi0))
+        u, w = local[:, selections[k], k], local[:, selections[k], 2] - c0[k, 0]
+        xi, eta = cp[k, 0] * u + sp[k, 0] * w, cp[k, 0] * w - sp[k, 0] * u
+        A = np.empty((*xi.shape, 3))  # (n, m, 3): 1, xi, xi^2
+        A[..., 0], A[..., 1], A[..., 2] = 1.0, xi, xi * xi
+        systems.append(A.transpose(0, 2, 1) @ A)
+        rhs.append(A.transpose(0, 2, 1) @ eta[..., None])
+    e0, e1, e2 = np.linalg.solve(np.concatenate(systems), np.concatenate(rhs))[..., 0].T.reshape(3, 2, n)
+    xi0 = np.zeros((2, n))
+    for _ in range(4):
+        xi0 = (e0 + e1 * xi0 + e2 * xi0**2) * sp / cp
+    eta0 = e0 + e1 * xi0 + e2 * xi0**2
+    ranges, slopes = np.empty((n, 2)), np.empty((n, 2))
+    ranges[:] = (c0 + sp * xi0 + cp * eta0).T
+    slopes[:] = np.tan(phi + np.arctan(e1 + 2.0 * e2 * xi0)).T
     m = np.column_stack([-slopes, np.ones(n)])
     normals = np.einsum("bij,bj->bi", R_L, m / _row_norms(m)[:, None])
     # The beam moves with the laser's twists only: 7 rays (the camera's rows share the first).
