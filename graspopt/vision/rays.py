@@ -87,18 +87,21 @@ class RayCaster:
         tri = np.asarray(self._first(origins, directions))
         hit = tri >= 0
         if hit.all():  # often so (the object's own lines of sight): no selection
-            face, o, d, hit = tri, origins, np.ascontiguousarray(directions), slice(None)
-        else:
-            hit = np.flatnonzero(hit)
-            face, o, d = tri[hit], origins[hit], directions[hit]
+            return tri, self._plane_distances(tri, origins, np.ascontiguousarray(directions))
+        hit = np.flatnonzero(hit)
         distance = np.full(len(tri), np.inf)
-        if len(face):
-            # The hit, recomputed in float64 on the triangle's plane (embree works in float32).
-            normals = self.face_normals[face]
-            distance[hit] = np.einsum("ij,ij->i", normals, self.face_corners[face] - o) / np.einsum(
-                "ij,ij->i", normals, d
-            )
+        if len(hit):
+            face = tri[hit]
+            distance[hit] = self._plane_distances(face, origins[hit], directions[hit])
         return tri, distance
+
+    def _plane_distances(self, face, origins, directions):
+        """Distances ``(k,)`` along the rays to the planes of the faces ``(k,)`` they hit: the hit in
+        float64 (embree works in float32)."""
+        normals = self.face_normals[face]
+        return np.einsum("ij,ij->i", normals, self.face_corners[face] - origins) / np.einsum(
+            "ij,ij->i", normals, directions
+        )
 
 
 def _face_normals(vertices, faces) -> np.ndarray:
@@ -250,13 +253,13 @@ def first_hits_among(casters, origins, directions):
 def first_distances_among(casters, origins, directions):
     """:func:`first_hits_among` without the points: ``distance (n,)``, ``source (n,)``, ``faces (n,)``."""
     n = len(origins)
-    distance, source, faces = np.full(n, np.inf), np.full(n, -1), np.full(n, -1)
-    for k, caster in enumerate(casters):
+    if not len(casters):
+        return np.full(n, np.inf), np.full(n, -1), np.full(n, -1)
+    faces, distance = casters[0].first_distances(origins, directions)
+    source = np.where(faces >= 0, 0, -1)
+    for k, caster in enumerate(casters[1:], start=1):
         tri, d = caster.first_distances(origins, directions)
-        if k == 0:
-            distance, faces = d, tri
-            source = np.where(tri >= 0, 0, -1)
-            continue
         closer = d < distance
-        distance[closer], source[closer], faces[closer] = d[closer], k, tri[closer]
+        if closer.any():  # often not (the hand's links, off most rays)
+            distance[closer], source[closer], faces[closer] = d[closer], k, tri[closer]
     return distance, source, faces
