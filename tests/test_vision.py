@@ -681,6 +681,26 @@ def ray_caster_range(mesh, laser):
     return float(RayCaster(mesh).first_hits(laser[None, :3, 3], laser[None, :3, 2])[1][0])
 
 
+def test_sensor_kinematics_are_the_hands_frame_queries_bit_for_bit(paper_hand):
+    """measure_with_hand's poses and Jacobians, from Pinocchio directly: the hand's frame_pose and
+    frame_jacobian at random configurations, bit for bit; the actual poses without encoder error are
+    the believed ones, and with it they move."""
+    from graspopt.vision.cross import _sensor_kinematics, actual_sensor_poses, sensor_frames
+
+    rng = np.random.default_rng(5)
+    for _ in range(3):
+        q = rng.uniform(np.maximum(paper_hand.lower, -np.pi), np.minimum(paper_hand.upper, np.pi))
+        poses, jacobians = _sensor_kinematics(paper_hand, q, jacobians=True)
+        for frame, pose, jacobian in zip(sensor_frames(paper_hand), poses, jacobians, strict=True):
+            np.testing.assert_array_equal(pose, paper_hand.frame_pose(q, frame))
+            np.testing.assert_array_equal(jacobian, paper_hand.frame_jacobian(q, frame))
+        exact = actual_sensor_poses(paper_hand, q, SensorErrors.exact(), rng)
+        for got, expected in zip(exact, poses, strict=True):
+            np.testing.assert_array_equal(got, expected)
+        moved = actual_sensor_poses(paper_hand, q, SensorErrors().only("encoder"), rng)
+        assert all(np.abs(got - expected).max() > 1e-6 for got, expected in zip(moved, poses, strict=True))
+
+
 def test_encoder_error_propagates_through_the_kinematics(paper_hand):
     """Sensing-finger joint errors alone: predicted through the frame Jacobians, against 200 draws at
     each of three aimings on the held box's face, pooled (the RMS of the three ratios).

@@ -40,6 +40,7 @@ from __future__ import annotations
 
 import functools
 import math
+import weakref
 from dataclasses import dataclass, field, replace
 from typing import NamedTuple
 
@@ -751,18 +752,18 @@ def measure_with_hand(
     """
     from .occlusion import hand_occluders
 
-    laser_frame, camera_frame = sensor_frames(hand)
+    sensor_frames(hand)  # a hand with both sensing fingers
     errors = as_sensor_errors(errors, _DEFAULT_ERRORS)
     gen = _rng(rng)
     q = hand.check_q(q)
-    T_L, T_C = hand.frame_pose(q, laser_frame), hand.frame_pose(q, camera_frame)
     terms = {}
     if errors.encoder_deg > 0:
-        dofs, sigma = encoder_joints(hand), math.radians(errors.encoder_deg)
-        J_L = hand.frame_jacobian(q, laser_frame)[:, dofs] * sigma
-        J_C = hand.frame_jacobian(q, camera_frame)[:, dofs] * sigma
-        terms["encoder"] = (J_L, J_C)
-    actual = actual_sensor_poses(hand, q, errors, gen)
+        (T_L, T_C), (J_L, J_C) = _sensor_kinematics(hand, q, jacobians=True)
+        dofs, sigma = _encoder_dofs(hand), math.radians(errors.encoder_deg)
+        terms["encoder"] = (J_L[:, dofs] * sigma, J_C[:, dofs] * sigma)
+    else:
+        T_L, T_C = _sensor_kinematics(hand, q)
+    actual = _actual_poses(hand, q, errors, gen)
     return measure_cross(
         mesh,
         T_L,
@@ -789,12 +790,57 @@ def actual_sensor_poses(hand, q, errors: SensorErrors, rng: np.random.Generator)
     """The laser's and the camera's true poses ``(4, 4), (4, 4)`` when the hand believes it is at ``q``:
     at ``q`` plus one draw of the encoder error of :func:`encoder_joints` (``errors.encoder_deg``, rad
     standard deviation per joint; ``q``'s own poses when it is 0)."""
-    laser_frame, camera_frame = sensor_frames(hand)
-    q_actual = np.array(q, dtype=float)
+    sensor_frames(hand)
+    return _actual_poses(hand, hand.check_q(q), errors, rng)
+
+
+def _actual_poses(hand, q, errors: SensorErrors, rng: np.random.Generator):
+    """:func:`actual_sensor_poses` of a checked ``q``."""
     if errors.encoder_deg > 0:
-        dofs = encoder_joints(hand)
-        q_actual[dofs] += math.radians(errors.encoder_deg) * rng.normal(size=len(dofs))
-    return hand.frame_pose(q_actual, laser_frame), hand.frame_pose(q_actual, camera_frame)
+        q = q.copy()
+        dofs = _encoder_dofs(hand)
+        q[dofs] += math.radians(errors.encoder_deg) * rng.normal(size=len(dofs))
+    return _sensor_kinematics(hand, q)
+
+
+def _sensor_kinematics(hand, q, jacobians: bool = False):
+    """The laser's and the camera's poses ``(4, 4)`` at a checked ``q`` (and, with ``jacobians``, their
+    frame Jacobians ``(6, nv)``, world-aligned), from this thread's Pinocchio data: what
+    :meth:`Hand.frame_pose` and :meth:`Hand.frame_jacobian` compute (the same calls, so the same bits),
+    without their lock and cache, which the alternation of ``q`` and its encoder-perturbed copy defeats."""
+    import pinocchio as pin
+
+    from ..hand import thread_data
+
+    model, data = hand.model, thread_data(hand)[0]
+    ids = _frame_ids(hand)
+    pin.computeJointJacobians(model, data, q)
+    poses = tuple(pin.updateFramePlacement(model, data, i).homogeneous for i in ids)
+    if not jacobians:
+        return poses
+    lwa = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+    return poses, tuple(pin.getFrameJacobian(model, data, i, lwa) for i in ids)
+
+
+def _frame_ids(hand) -> tuple[int, int]:
+    """The Pinocchio frame ids of the laser and the camera, cached per hand."""
+    ids = _SENSOR_IDS.get(hand)
+    if ids is None:
+        ids = _SENSOR_IDS[hand] = tuple(int(hand.model.getFrameId(name)) for name in sensor_frames(hand))
+    return ids
+
+
+def _encoder_dofs(hand) -> np.ndarray:
+    """:func:`encoder_joints`, cached per hand (read-only)."""
+    dofs = _ENCODER_DOFS.get(hand)
+    if dofs is None:
+        dofs = _ENCODER_DOFS[hand] = encoder_joints(hand)
+        dofs.setflags(write=False)
+    return dofs
+
+
+_SENSOR_IDS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+_ENCODER_DOFS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 
 
 def sensor_frames(hand) -> tuple[str, str]:
