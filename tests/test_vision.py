@@ -366,6 +366,28 @@ def test_a_mesh_and_its_ray_caster_are_freed_together():
     assert alive() is None
 
 
+def test_one_ray_distance_is_the_batch_distance_bit_for_bit():
+    """A single ray's hit distance (computed in Python floats) is the one the same ray gets in a batch
+    (numpy), bit for bit, on a mesh and on a rigid copy of it; a miss is inf either way."""
+    from graspopt.vision import placed_copy
+    from graspopt.vision.rays import ray_caster
+
+    mesh = load_object("random/003")
+    pose = np.eye(4)
+    pose[:3, 3] = [0.0, 0.01, 0.1]
+    rng = np.random.default_rng(6)
+    for body in (mesh, placed_copy(mesh, pose)):
+        caster = ray_caster(body)
+        origins = body.centroid + rng.normal(scale=0.1, size=(400, 3))
+        directions = body.centroid - origins + rng.normal(scale=0.03, size=(400, 3))
+        directions /= np.linalg.norm(directions, axis=1, keepdims=True)
+        faces, distances = caster.first_distances(origins, directions)
+        assert 100 < (faces >= 0).sum() < 400
+        for k in range(len(origins)):
+            face, distance = caster.first_distances(origins[k : k + 1], directions[k : k + 1])
+            assert face[0] == faces[k] and distance[0] == distances[k]
+
+
 def test_first_hits_among_takes_the_nearer_body_and_agrees_with_the_box_faces():
     """Rays down onto a box with a smaller box above it: the first hit is the nearer face, at the
     distance the faces' heights give; a ray past both misses (inf, -1, NaN point)."""

@@ -9,6 +9,7 @@ the rays moved into the original's frame.
 from __future__ import annotations
 
 import functools
+import math
 import warnings
 import weakref
 
@@ -85,6 +86,8 @@ class RayCaster:
         """Index of the first triangle each ray hits ``(n,) int`` (-1 where it misses) and the distance
         to the hit ``(n,) float`` (``inf`` where it misses)."""
         tri = np.asarray(self._first(origins, directions))
+        if len(tri) == 1:  # one ray (a beam, a line of sight), the most common query
+            return tri, np.array([self._plane_distance(int(tri[0]), origins[0], directions[0])])
         hit = tri >= 0
         if hit.all():  # often so (the object's own lines of sight): no selection
             return tri, self._plane_distances(tri, origins, np.ascontiguousarray(directions))
@@ -94,6 +97,16 @@ class RayCaster:
             face = tri[hit]
             distance[hit] = self._plane_distances(face, origins[hit], directions[hit])
         return tri, distance
+
+    def _plane_distance(self, face: int, origin, direction) -> float:
+        """:meth:`_plane_distances` of one ray, in Python floats (``inf`` when ``face`` is -1)."""
+        if face < 0:
+            return math.inf
+        (n0, n1, n2), (c0, c1, c2) = self.face_normals[face].tolist(), self.face_corners[face].tolist()
+        (o0, o1, o2), (d0, d1, d2) = np.asarray(origin).tolist(), np.asarray(direction).tolist()
+        # Summed in np.einsum's order for three terms (the first and the last, then the middle): the
+        # same bits as the vectorised distances.
+        return (n0 * (c0 - o0) + n2 * (c2 - o2) + n1 * (c1 - o1)) / (n0 * d0 + n2 * d2 + n1 * d1)
 
     def _plane_distances(self, face, origins, directions):
         """Distances ``(k,)`` along the rays to the planes of the faces ``(k,)`` they hit: the hit in
