@@ -42,6 +42,7 @@ class _Triangles:
         self.table = np.column_stack([a, e1, e2, e11, e12, e22])
         area2 = np.linalg.norm(np.cross(e1, e2), axis=1)  # twice the area
         self.flat = area2 <= 1e-12 * np.maximum(e11, 1e-300)
+        self.any_flat = bool(self.flat.any())
 
     def candidates(self, points):
         """Pairs ``(point, face)`` of indices ``(k,)`` each: the faces that may hold each point's
@@ -61,10 +62,11 @@ class _Triangles:
         d3, d4 = d1 - rows[:, 9], d2 - rows[:, 10]  # e1 . (p - b), e2 . (p - b)
         d5, d6 = d1 - rows[:, 10], d2 - rows[:, 11]  # e1 . (p - c), e2 . (p - c)
         va, vb, vc = d3 * d6 - d5 * d4, d5 * d2 - d1 * d6, d1 * d4 - d3 * d2
+        bc1, bc2 = d4 - d3, d5 - d6
         with np.errstate(divide="ignore", invalid="ignore"):
             on_ab = d1 / (d1 - d3)
             on_ac = d2 / (d2 - d6)
-            on_bc = (d4 - d3) / ((d4 - d3) + (d5 - d6))
+            on_bc = bc1 / (bc1 + bc2)
             total = va + vb + vc
             s, t = vb / total, vc / total  # inside the face
         # Ericson's regions in his order (the first that holds wins), with their (s, t): corners a,
@@ -76,7 +78,7 @@ class _Triangles:
             ((vc <= 0) & (d1 >= 0) & (d3 <= 0), on_ab, 0.0),
             ((d6 >= 0) & (d5 <= d6), 0.0, 1.0),
             ((vb <= 0) & (d2 >= 0) & (d6 <= 0), 0.0, on_ac),
-            ((va <= 0) & (d4 - d3 >= 0) & (d5 - d6 >= 0), 1.0 - on_bc, on_bc),
+            ((va <= 0) & (bc1 >= 0) & (bc2 >= 0), 1.0 - on_bc, on_bc),
         ]
         for region, s_in, t_in in reversed(regions):
             np.copyto(s, s_in, where=region)
@@ -84,6 +86,8 @@ class _Triangles:
         closest = a + s[:, None] * e1 + t[:, None] * e2
         # A triangle without area (a segment or a point) breaks the regions' tests: the closest
         # point of its three edges instead.
+        if not self.any_flat:
+            return closest
         flat = self.flat[faces]
         if flat.any():
             closest[flat] = _closest_on_edges(points[flat], a[flat], a[flat] + e1[flat], a[flat] + e2[flat])
@@ -128,7 +132,8 @@ def closest_points(mesh, points):
         The triangle each closest point lies on (one of them, where it lies on an edge).
     """
     points = np.asarray(points, dtype=float).reshape(-1, 3)
-    if len(mesh.faces) > _LARGE_FACES:
+    n_faces = len(mesh.faces)
+    if n_faces > _LARGE_FACES:
         closest, distance, face = mesh.nearest.on_surface(points)
         return np.asarray(closest), np.asarray(distance), np.asarray(face)
     key = hash(mesh)
@@ -138,7 +143,7 @@ def closest_points(mesh, points):
     triangles = cached[1]
     closest, distance = np.empty((len(points), 3)), np.full(len(points), np.inf)
     face = np.zeros(len(points), dtype=int)
-    block = max(1, _BLOCK_ENTRIES // max(len(mesh.faces), 1))
+    block = max(1, _BLOCK_ENTRIES // max(n_faces, 1))
     for start in range(0, len(points), block):
         chunk = points[start : start + block]
         rows, faces = triangles.candidates(chunk)
