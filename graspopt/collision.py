@@ -276,17 +276,18 @@ def sensing_clashes(hand, q, sensor: str, other_sensors: bool = True) -> list[st
     near = np.sqrt((gap * gap).sum(axis=1)) <= side.radius_sums
     hits = []
     request = coal.CollisionRequest()
-    for k in np.flatnonzero(near):
-        a, b = side.own_pair[k], side.other_pair[k]
+    for k in np.flatnonzero(near).tolist():
+        a, b = side.pairs[k]
+        own_geometry, other_geometry = geoms[side.own_list[a]], geoms[side.other_list[b]]
         if coal.collide(
-            geoms[side.own[a]].geometry,
+            own_geometry.geometry,
             own.transform(a),
-            geoms[side.other[b]].geometry,
+            other_geometry.geometry,
             other.transform(b),
             request,
             coal.CollisionResult(),
         ):
-            hits.append(f"{geoms[side.own[a]].name}/{geoms[side.other[b]].name}")
+            hits.append(f"{own_geometry.name}/{other_geometry.name}")
     return hits
 
 
@@ -340,6 +341,9 @@ class _ClearanceSide:
         self.radius_sums = radii[pairs[:, 0]] + radii[pairs[:, 1]]
         self.other_q = moving_q(hand, self.other) if len(pairs) else np.zeros(0, dtype=int)
         self.posed_others: dict = {}
+        # The same as Python ints, for the per-pair loop.
+        self.pairs = list(zip(self.own_pair.tolist(), self.other_pair.tolist(), strict=True))
+        self.own_list, self.other_list = self.own.tolist(), self.other.tolist()
 
 
 class _Clearance:
