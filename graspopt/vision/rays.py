@@ -106,7 +106,11 @@ class RayCaster:
         (o0, o1, o2), (d0, d1, d2) = np.asarray(origin).tolist(), np.asarray(direction).tolist()
         # Summed in np.einsum's order for three terms (the first and the last, then the middle): the
         # same bits as the vectorised distances.
-        return (n0 * (c0 - o0) + n2 * (c2 - o2) + n1 * (c1 - o1)) / (n0 * d0 + n2 * d2 + n1 * d1)
+        along = n0 * d0 + n2 * d2 + n1 * d1
+        if along == 0.0:  # a ray in the face's plane: numpy's inf or NaN (and its warning)
+            rays = np.array([origin], dtype=float), np.array([direction], dtype=float)
+            return float(self._plane_distances(np.array([face]), *rays)[0])
+        return (n0 * (c0 - o0) + n2 * (c2 - o2) + n1 * (c1 - o1)) / along
 
     def _plane_distances(self, face, origins, directions):
         """Distances ``(k,)`` along the rays to the planes of the faces ``(k,)`` they hit: the hit in
