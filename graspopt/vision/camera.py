@@ -168,13 +168,12 @@ class Camera:
     def in_image(self, pixels, margin: float = 0.0) -> np.ndarray:
         """(n,) bool: pixel inside the image, at least ``margin`` pixels from its border."""
         px = np.atleast_2d(np.asarray(pixels, dtype=float))
-        with np.errstate(invalid="ignore"):
-            return (
-                (px[:, 0] >= -0.5 + margin)
-                & (px[:, 0] <= self.width - 0.5 - margin)
-                & (px[:, 1] >= -0.5 + margin)
-                & (px[:, 1] <= self.height - 0.5 - margin)
-            )
+        return (  # a NaN pixel (behind the camera) compares False, without a warning
+            (px[:, 0] >= -0.5 + margin)
+            & (px[:, 0] <= self.width - 0.5 - margin)
+            & (px[:, 1] >= -0.5 + margin)
+            & (px[:, 1] <= self.height - 0.5 - margin)
+        )
 
 
 def as_camera(camera) -> Camera:

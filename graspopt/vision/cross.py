@@ -581,7 +581,12 @@ def _stripe_pixels(caster, blockers, T_L, T_C, camera, errors, window, fan_deg, 
     per_side = int(min(max(half_tan * max(camera.fx, camera.fy), 10), MAX_RAYS_PER_SIDE))
     n_rays = 2 * per_side + 1
     centre = per_side
-    t = np.linspace(-half_tan, half_tan, n_rays)[:, None]
+    # np.linspace(-half_tan, half_tan, n_rays)'s values, by its own steps, without its overhead.
+    t = np.arange(n_rays, dtype=float)
+    t *= (half_tan + half_tan) / (n_rays - 1)
+    t -= half_tan
+    t[-1] = half_tan
+    t = t[:, None]
     dirs = np.concatenate([ez + t * ex, ez + t * ey])
     dirs /= _row_norms(dirs)[:, None]
     lit, _, _, lit_normals = _cast(scene, np.broadcast_to(o, dirs.shape).copy(), dirs)
@@ -590,8 +595,7 @@ def _stripe_pixels(caster, blockers, T_L, T_C, camera, errors, window, fan_deg, 
     stripe = np.repeat([0, 1], n_rays)
     from_laser = lit - o
     lateral = np.where(stripe == 0, from_laser @ ex, from_laser @ ey)  # NaN where a ray missed
-    with np.errstate(invalid="ignore"):
-        cand = np.flatnonzero(np.abs(lateral) <= 1.25 * window)  # only the neighbourhood matters
+    cand = np.flatnonzero(np.abs(lateral) <= 1.25 * window)  # only the neighbourhood matters
     cand = cand[cand != n_rays + centre]  # the axis ray once, in stripe x
     # Lambertian return of each lit point; too dim a point is not detected.
     contrast = errors.albedo * np.abs(np.einsum("ij,ij->i", dirs[cand], lit_normals[cand]))
