@@ -366,6 +366,28 @@ def test_a_mesh_and_its_ray_caster_are_freed_together():
     assert alive() is None
 
 
+def test_one_ray_distance_is_the_batch_distance_bit_for_bit():
+    """A single ray's hit distance (computed in Python floats) is the one the same ray gets in a batch
+    (numpy), bit for bit, on a mesh and on a rigid copy of it; a miss is inf either way."""
+    from graspopt.vision import placed_copy
+    from graspopt.vision.rays import ray_caster
+
+    mesh = load_object("random/003")
+    pose = np.eye(4)
+    pose[:3, 3] = [0.0, 0.01, 0.1]
+    rng = np.random.default_rng(6)
+    for body in (mesh, placed_copy(mesh, pose)):
+        caster = ray_caster(body)
+        origins = body.centroid + rng.normal(scale=0.1, size=(400, 3))
+        directions = body.centroid - origins + rng.normal(scale=0.03, size=(400, 3))
+        directions /= np.linalg.norm(directions, axis=1, keepdims=True)
+        faces, distances = caster.first_distances(origins, directions)
+        assert 100 < (faces >= 0).sum() < 400
+        for k in range(len(origins)):
+            face, distance = caster.first_distances(origins[k : k + 1], directions[k : k + 1])
+            assert face[0] == faces[k] and distance[0] == distances[k]
+
+
 def test_first_hits_among_takes_the_nearer_body_and_agrees_with_the_box_faces():
     """Rays down onto a box with a smaller box above it: the first hit is the nearer face, at the
     distance the faces' heights give; a ray past both misses (inf, -1, NaN point)."""
@@ -707,6 +729,26 @@ def test_predicted_covariance_matches_monte_carlo_on_a_rig(term):
 
 def ray_caster_range(mesh, laser):
     return float(RayCaster(mesh).first_hits(laser[None, :3, 3], laser[None, :3, 2])[1][0])
+
+
+def test_sensor_kinematics_are_the_hands_frame_queries_bit_for_bit(paper_hand):
+    """measure_with_hand's poses and Jacobians, from Pinocchio directly: the hand's frame_pose and
+    frame_jacobian at random configurations, bit for bit; the actual poses without encoder error are
+    the believed ones, and with it they move."""
+    from graspopt.vision.cross import _sensor_kinematics, actual_sensor_poses, sensor_frames
+
+    rng = np.random.default_rng(5)
+    for _ in range(3):
+        q = rng.uniform(np.maximum(paper_hand.lower, -np.pi), np.minimum(paper_hand.upper, np.pi))
+        poses, jacobians = _sensor_kinematics(paper_hand, q, jacobians=True)
+        for frame, pose, jacobian in zip(sensor_frames(paper_hand), poses, jacobians, strict=True):
+            np.testing.assert_array_equal(pose, paper_hand.frame_pose(q, frame))
+            np.testing.assert_array_equal(jacobian, paper_hand.frame_jacobian(q, frame))
+        exact = actual_sensor_poses(paper_hand, q, SensorErrors.exact(), rng)
+        for got, expected in zip(exact, poses, strict=True):
+            np.testing.assert_array_equal(got, expected)
+        moved = actual_sensor_poses(paper_hand, q, SensorErrors().only("encoder"), rng)
+        assert all(np.abs(got - expected).max() > 1e-6 for got, expected in zip(moved, poses, strict=True))
 
 
 def test_encoder_error_propagates_through_the_kinematics(paper_hand):
@@ -1107,6 +1149,8 @@ def test_placed_copy_shares_its_originals_scene_and_creases():
     np.testing.assert_array_equal(shared[2], own[2])
     assert (shared[2] >= 0).sum() > 100
     np.testing.assert_allclose(shared[1], own[1], atol=1e-12)
+    # Its face normals, computed from its vertices without trimesh's caches: trimesh's own, bit for bit.
+    np.testing.assert_array_equal(ray_caster(placed).face_normals, placed.face_normals)
     points = placed.sample(100)
     np.testing.assert_allclose(crease_distance(placed, points), crease_distance(plain, points), atol=1e-12)
     placed.vertices[0] += 1e-3
@@ -1414,6 +1458,30 @@ def test_hand_occluders_are_closed_as_their_unchecked_ray_scene_assumes(name):
         assert occluders.is_watertight and len(occluders.faces) > 100
         assert np.isfinite(occluders.vertices).all()
         assert ray_caster(occluders) is ray_caster(occluders)
+
+
+def test_occluders_ray_scene_from_arrays_is_the_one_trimesh_would_build(paper_hand):
+    """The occluders' caster, built from their arrays alone (ray_caster's ``closed``), has the face
+    normals, scene scaling and hits, bit for bit, of one built through trimesh's caches."""
+    from graspopt.vision import hand_occluders
+    from graspopt.vision.rays import ray_caster
+
+    occluders = hand_occluders(paper_hand, finger1_aside(paper_hand))
+    fast = ray_caster(occluders)
+    reference = RayCaster(trimesh.Trimesh(occluders.vertices.copy(), occluders.faces.copy(), process=False))
+    np.testing.assert_array_equal(fast.face_normals, reference.face_normals)
+    np.testing.assert_array_equal(fast.face_corners, reference.face_corners)
+    scenes = fast._first.__self__, reference._first.__self__  # the embree scenes' float32 framing
+    assert scenes[0].scale == scenes[1].scale
+    np.testing.assert_array_equal(scenes[0].origin, scenes[1].origin)
+    rng = np.random.default_rng(3)
+    origins = occluders.centroid + rng.normal(scale=0.1, size=(300, 3))
+    directions = occluders.centroid - origins + rng.normal(scale=0.02, size=(300, 3))
+    directions /= np.linalg.norm(directions, axis=1, keepdims=True)
+    tri, distance = fast.first_distances(origins, directions)
+    assert (tri >= 0).sum() > 100
+    for got, expected in zip((tri, distance), reference.first_distances(origins, directions), strict=True):
+        np.testing.assert_array_equal(got, expected)
 
 
 def test_aimings_reuse_what_the_grasping_fingers_do_not_change(paper_hand, monkeypatch):

@@ -168,23 +168,26 @@ class Camera:
     def in_image(self, pixels, margin: float = 0.0) -> np.ndarray:
         """(n,) bool: pixel inside the image, at least ``margin`` pixels from its border."""
         px = np.atleast_2d(np.asarray(pixels, dtype=float))
-        with np.errstate(invalid="ignore"):
-            return (
-                (px[:, 0] >= -0.5 + margin)
-                & (px[:, 0] <= self.width - 0.5 - margin)
-                & (px[:, 1] >= -0.5 + margin)
-                & (px[:, 1] <= self.height - 0.5 - margin)
-            )
+        return (  # a NaN pixel (behind the camera) compares False, without a warning
+            (px[:, 0] >= -0.5 + margin)
+            & (px[:, 0] <= self.width - 0.5 - margin)
+            & (px[:, 1] >= -0.5 + margin)
+            & (px[:, 1] <= self.height - 0.5 - margin)
+        )
 
 
 def as_camera(camera) -> Camera:
     """``camera``, or :meth:`Camera.default` when it is None; a :class:`GraspError` when it is not a
     :class:`Camera`."""
     if camera is None:
-        return Camera.default()
+        return _DEFAULT_CAMERA
     if not isinstance(camera, Camera):
         raise GraspError(f"camera must be a graspopt.Camera, got {type(camera).__name__}")
     return camera
+
+
+# Camera.default(), made once (a Camera is immutable; validating one per measurement was measurable).
+_DEFAULT_CAMERA = Camera.default()
 
 
 def rig_poses(target, direction, distance: float, baseline: float, roll: float = 0.0):

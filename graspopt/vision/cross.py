@@ -38,7 +38,9 @@ camera meets the surface at a grazing angle.
 
 from __future__ import annotations
 
+import functools
 import math
+import weakref
 from dataclasses import dataclass, field, replace
 from typing import NamedTuple
 
@@ -64,6 +66,10 @@ REASONS = (
     "grazing",
     "uncertain",
 )
+
+# The error models when none is given (immutable, so made once): measure_cross's and measure_with_hand's.
+_EXACT = SensorErrors.exact()
+_DEFAULT_ERRORS = SensorErrors()
 
 
 @dataclass(frozen=True)
@@ -377,6 +383,7 @@ def measure_cross(
     max_angle_std_deg: float = 1.5,
     _actual=None,
     _pose_terms=None,
+    _rigid_poses: bool = False,
 ) -> CrossMeasurement:
     """Simulate one cross-laser measurement and estimate range, point and inward normal.
 
@@ -445,10 +452,13 @@ def measure_cross(
         When embreex is missing and trimesh's pure-Python ray backend is used (slow).
     """
     caster = ray_caster(mesh)
-    T_L = as_pose(laser_pose, "laser_pose")
-    T_C = as_pose(camera_pose, "camera_pose")
+    if _rigid_poses:  # the hand's forward kinematics (measure_with_hand): rigid by construction
+        T_L, T_C = laser_pose, camera_pose
+    else:
+        T_L = as_pose(laser_pose, "laser_pose")
+        T_C = as_pose(camera_pose, "camera_pose")
     camera = as_camera(camera)
-    errors = as_sensor_errors(errors, SensorErrors.exact())
+    errors = as_sensor_errors(errors, _EXACT)
     if noise_px is not None:
         errors = replace(errors, stripe_px=as_real(noise_px, "noise_px", low=0.0))
     as_real(window, "window", low=0.0, low_open=True)
@@ -571,7 +581,12 @@ def _stripe_pixels(caster, blockers, T_L, T_C, camera, errors, window, fan_deg, 
     per_side = int(min(max(half_tan * max(camera.fx, camera.fy), 10), MAX_RAYS_PER_SIDE))
     n_rays = 2 * per_side + 1
     centre = per_side
-    t = np.linspace(-half_tan, half_tan, n_rays)[:, None]
+    # np.linspace(-half_tan, half_tan, n_rays)'s values, by its own steps, without its overhead.
+    t = np.arange(n_rays, dtype=float)
+    t *= (half_tan + half_tan) / (n_rays - 1)
+    t -= half_tan
+    t[-1] = half_tan
+    t = t[:, None]
     dirs = np.concatenate([ez + t * ex, ez + t * ey])
     dirs /= _row_norms(dirs)[:, None]
     lit, _, _, lit_normals = _cast(scene, np.broadcast_to(o, dirs.shape).copy(), dirs)
@@ -580,8 +595,7 @@ def _stripe_pixels(caster, blockers, T_L, T_C, camera, errors, window, fan_deg, 
     stripe = np.repeat([0, 1], n_rays)
     from_laser = lit - o
     lateral = np.where(stripe == 0, from_laser @ ex, from_laser @ ey)  # NaN where a ray missed
-    with np.errstate(invalid="ignore"):
-        cand = np.flatnonzero(np.abs(lateral) <= 1.25 * window)  # only the neighbourhood matters
+    cand = np.flatnonzero(np.abs(lateral) <= 1.25 * window)  # only the neighbourhood matters
     cand = cand[cand != n_rays + centre]  # the axis ray once, in stripe x
     # Lambertian return of each lit point; too dim a point is not detected.
     contrast = errors.albedo * np.abs(np.einsum("ij,ij->i", dirs[cand], lit_normals[cand]))
@@ -622,13 +636,17 @@ def _stripe_pixels(caster, blockers, T_L, T_C, camera, errors, window, fan_deg, 
     return pixels, sigma, which, k_centre
 
 
+@functools.lru_cache(maxsize=8)
 def _calibration_terms(errors: SensorErrors):
-    """Twist columns ``(6, 12)`` for the laser and the camera: each device's own 6 calibration errors."""
+    """Twist columns ``(6, 12)`` for the laser and the camera: each device's own 6 calibration errors
+    (read-only; made once per error model, which a planner keeps)."""
     if errors.calibration_mm == 0 and errors.calibration_deg == 0:
         return None
     per_device = np.diag(errors.calibration_sigma())
     laser = np.hstack([per_device, np.zeros((6, 6))])
     cam = np.hstack([np.zeros((6, 6)), per_device])
+    for columns in (laser, cam):
+        columns.setflags(write=False)
     return laser, cam
 
 
@@ -656,22 +674,27 @@ def _pose_jacobians(caster, rays, which, T_L, T_C, fits, weights, selections):
     scale = np.einsum("bki,bi->bk", n_plane, o - c) / np.einsum("bki,bki->bk", d, n_plane)
     pts = c[:, None] + scale[..., None] * d
     local = (pts - o[:, None]) @ R_L  # (n, k, 3)
-    ranges, slopes = np.empty((n, 2)), np.empty((n, 2))
+    # Each stripe's refit in its pass-2 frame; the two stripes' (n, 3, 3) systems solved in one call
+    # and the crossing found for both at once, stripe-major (2, n) (element by element as one by one).
+    angles = [fits[k].frame[1] for k in (0, 1)]
+    c0, phi = np.array([[fits[k].frame[0]] for k in (0, 1)]), np.array([[a] for a in angles])  # (2, 1)
+    cp, sp = np.array([[math.cos(a)] for a in angles]), np.array([[math.sin(a)] for a in angles])
+    systems, rhs = [], []
     for k in (0, 1):
-        idx = selections[k]
-        c0, phi = fits[k].frame
-        cp, sp = math.cos(phi), math.sin(phi)
-        u, w = local[:, idx, k], local[:, idx, 2] - c0
-        xi, eta = cp * u + sp * w, cp * w - sp * u
-        A = np.stack([np.ones_like(xi), xi, xi * xi], axis=2)  # (n, m, 3)
-        normal_matrix, rhs = A.transpose(0, 2, 1) @ A, A.transpose(0, 2, 1) @ eta[..., None]
-        e0, e1, e2 = np.linalg.solve(normal_matrix, rhs)[..., 0].T
-        xi0 = np.zeros(n)
-        for _ in range(4):
-            xi0 = (e0 + e1 * xi0 + e2 * xi0**2) * sp / cp
-        eta0 = e0 + e1 * xi0 + e2 * xi0**2
-        ranges[:, k] = c0 + sp * xi0 + cp * eta0
-        slopes[:, k] = np.tan(phi + np.arctan(e1 + 2.0 * e2 * xi0))
+        u, w = local[:, selections[k], k], local[:, selections[k], 2] - c0[k, 0]
+        xi, eta = cp[k, 0] * u + sp[k, 0] * w, cp[k, 0] * w - sp[k, 0] * u
+        A = np.empty((*xi.shape, 3))  # (n, m, 3): 1, xi, xi^2
+        A[..., 0], A[..., 1], A[..., 2] = 1.0, xi, xi * xi
+        systems.append(A.transpose(0, 2, 1) @ A)
+        rhs.append(A.transpose(0, 2, 1) @ eta[..., None])
+    e0, e1, e2 = np.linalg.solve(np.concatenate(systems), np.concatenate(rhs))[..., 0].T.reshape(3, 2, n)
+    xi0 = np.zeros((2, n))
+    for _ in range(4):
+        xi0 = (e0 + e1 * xi0 + e2 * xi0**2) * sp / cp
+    eta0 = e0 + e1 * xi0 + e2 * xi0**2
+    ranges, slopes = np.empty((n, 2)), np.empty((n, 2))
+    ranges[:] = (c0 + sp * xi0 + cp * eta0).T
+    slopes[:] = np.tan(phi + np.arctan(e1 + 2.0 * e2 * xi0)).T
     m = np.column_stack([-slopes, np.ones(n)])
     normals = np.einsum("bij,bj->bi", R_L, m / _row_norms(m)[:, None])
     # The beam moves with the laser's twists only: 7 rays (the camera's rows share the first).
@@ -733,18 +756,18 @@ def measure_with_hand(
     """
     from .occlusion import hand_occluders
 
-    laser_frame, camera_frame = sensor_frames(hand)
-    errors = as_sensor_errors(errors, SensorErrors())
+    sensor_frames(hand)  # a hand with both sensing fingers
+    errors = as_sensor_errors(errors, _DEFAULT_ERRORS)
     gen = _rng(rng)
     q = hand.check_q(q)
-    T_L, T_C = hand.frame_pose(q, laser_frame), hand.frame_pose(q, camera_frame)
     terms = {}
     if errors.encoder_deg > 0:
-        dofs, sigma = encoder_joints(hand), math.radians(errors.encoder_deg)
-        J_L = hand.frame_jacobian(q, laser_frame)[:, dofs] * sigma
-        J_C = hand.frame_jacobian(q, camera_frame)[:, dofs] * sigma
-        terms["encoder"] = (J_L, J_C)
-    actual = actual_sensor_poses(hand, q, errors, gen)
+        (T_L, T_C), (J_L, J_C) = _sensor_kinematics(hand, q, jacobians=True)
+        dofs, sigma = _encoder_dofs(hand), math.radians(errors.encoder_deg)
+        terms["encoder"] = (J_L[:, dofs] * sigma, J_C[:, dofs] * sigma)
+    else:
+        T_L, T_C = _sensor_kinematics(hand, q)
+    actual = _actual_poses(hand, q, errors, gen)
     return measure_cross(
         mesh,
         T_L,
@@ -756,6 +779,7 @@ def measure_with_hand(
         occluders=hand_occluders(hand, q) if self_occlusion else None,
         _actual=actual,
         _pose_terms=terms,
+        _rigid_poses=True,
         **options,
     )
 
@@ -770,12 +794,57 @@ def actual_sensor_poses(hand, q, errors: SensorErrors, rng: np.random.Generator)
     """The laser's and the camera's true poses ``(4, 4), (4, 4)`` when the hand believes it is at ``q``:
     at ``q`` plus one draw of the encoder error of :func:`encoder_joints` (``errors.encoder_deg``, rad
     standard deviation per joint; ``q``'s own poses when it is 0)."""
-    laser_frame, camera_frame = sensor_frames(hand)
-    q_actual = np.array(q, dtype=float)
+    sensor_frames(hand)
+    return _actual_poses(hand, hand.check_q(q), errors, rng)
+
+
+def _actual_poses(hand, q, errors: SensorErrors, rng: np.random.Generator):
+    """:func:`actual_sensor_poses` of a checked ``q``."""
     if errors.encoder_deg > 0:
-        dofs = encoder_joints(hand)
-        q_actual[dofs] += math.radians(errors.encoder_deg) * rng.normal(size=len(dofs))
-    return hand.frame_pose(q_actual, laser_frame), hand.frame_pose(q_actual, camera_frame)
+        q = q.copy()
+        dofs = _encoder_dofs(hand)
+        q[dofs] += math.radians(errors.encoder_deg) * rng.normal(size=len(dofs))
+    return _sensor_kinematics(hand, q)
+
+
+def _sensor_kinematics(hand, q, jacobians: bool = False):
+    """The laser's and the camera's poses ``(4, 4)`` at a checked ``q`` (and, with ``jacobians``, their
+    frame Jacobians ``(6, nv)``, world-aligned), from this thread's Pinocchio data: what
+    :meth:`Hand.frame_pose` and :meth:`Hand.frame_jacobian` compute (the same calls, so the same bits),
+    without their lock and cache, which the alternation of ``q`` and its encoder-perturbed copy defeats."""
+    import pinocchio as pin
+
+    from ..hand import thread_data
+
+    model, data = hand.model, thread_data(hand)[0]
+    ids = _frame_ids(hand)
+    pin.computeJointJacobians(model, data, q)
+    poses = tuple(pin.updateFramePlacement(model, data, i).homogeneous for i in ids)
+    if not jacobians:
+        return poses
+    lwa = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+    return poses, tuple(pin.getFrameJacobian(model, data, i, lwa) for i in ids)
+
+
+def _frame_ids(hand) -> tuple[int, int]:
+    """The Pinocchio frame ids of the laser and the camera, cached per hand."""
+    ids = _SENSOR_IDS.get(hand)
+    if ids is None:
+        ids = _SENSOR_IDS[hand] = tuple(int(hand.model.getFrameId(name)) for name in sensor_frames(hand))
+    return ids
+
+
+def _encoder_dofs(hand) -> np.ndarray:
+    """:func:`encoder_joints`, cached per hand (read-only)."""
+    dofs = _ENCODER_DOFS.get(hand)
+    if dofs is None:
+        dofs = _ENCODER_DOFS[hand] = encoder_joints(hand)
+        dofs.setflags(write=False)
+    return dofs
+
+
+_SENSOR_IDS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+_ENCODER_DOFS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 
 
 def sensor_frames(hand) -> tuple[str, str]:
