@@ -695,17 +695,9 @@ def back_off_fingers(hand, q, mesh, standoff: float = 0.02, clear_of=None) -> np
     for f in np.flatnonzero(beam_gaps(out) < _BEAM_CLEARANCE):
         name = hand.grasping_fingers[f]
         dofs = np.asarray(hand.finger_dofs(name))
-        lo, hi = np.asarray(hand.lower)[dofs], np.asarray(hand.upper)[dofs]
-        tries = []
-        for turn in _TURNS:
-            for j in range(len(dofs)):
-                q_try = out.copy()
-                q_try[dofs[j]] = min(max(out[dofs[j]] + turn, lo[j]), hi[j])
-                if q_try[dofs[j]] != out[dofs[j]]:
-                    tries.append(q_try)
+        tries, tips = _joint_turns(hand, out, name, _TURNS)
         if not tries:
             continue
-        tips = np.array([hand.fingertip_positions(q_try)[f] for q_try in tries])
         off_surface = closest_points(mesh, tips)[1] >= hand.fingers[name].tip_radius + 0.2 * standoff
         for q_try in (t for t, ok in zip(tries, off_surface, strict=True) if ok):
             if beam_gaps(q_try)[f] >= _BEAM_CLEARANCE:
@@ -795,22 +787,29 @@ def _turn_away(hand, q, mesh, name: str, clearance: float):
     the turn that takes its tip furthest from ``mesh``, when that leaves it ``clearance`` metres
     from the surface; else None. The fallback of a finger whose tip cannot move back along any of
     :func:`back_off_fingers`'s directions (a finger stretched to its limits under the object)."""
+    tries, tips = _joint_turns(hand, q, name, (-_TURN, _TURN))
+    if not tries:
+        return None
+    gaps = closest_points(mesh, tips)[1]
+    best = int(np.argmax(gaps))
+    return tries[best] if gaps[best] >= clearance else None
+
+
+def _joint_turns(hand, q, name: str, turns):
+    """``q`` with one joint of finger ``name`` turned by each of ``turns`` (radians) in turn, every
+    joint for each turn, clipped to the joint's limits (a turn that clipping cancels left out); and
+    the finger's tip centre ``(k, 3)`` in each."""
     dofs = np.asarray(hand.finger_dofs(name))
     lo, hi = np.asarray(hand.lower)[dofs], np.asarray(hand.upper)[dofs]
     tries = []
-    for j in range(len(dofs)):
-        for turn in (-_TURN, _TURN):
+    for turn in turns:
+        for j in range(len(dofs)):
             q_try = q.copy()
             q_try[dofs[j]] = min(max(q[dofs[j]] + turn, lo[j]), hi[j])
             if q_try[dofs[j]] != q[dofs[j]]:
                 tries.append(q_try)
-    if not tries:
-        return None
     finger = hand.grasping_fingers.index(name)
-    tips = np.array([hand.fingertip_positions(q_try)[finger] for q_try in tries])
-    gaps = closest_points(mesh, tips)[1]
-    best = int(np.argmax(gaps))
-    return tries[best] if gaps[best] >= clearance else None
+    return tries, np.array([hand.fingertip_positions(q_try)[finger] for q_try in tries]).reshape(-1, 3)
 
 
 # The largest turn of a joint when a fingertip backs off in joint space (:func:`_turn_away`), radians.
