@@ -458,11 +458,12 @@ def aimings(
         raise GraspError(f"eye_grid must be two counts (ring, bend), got {eye_grid!r}")
     eye_grid = tuple(as_count(k, "eye_grid", low=1) for k in eye_grid)
     target = as_vector(target, "target", 3)
-    laser_frame, camera_frame = sensor_frames(hand)
+    _, camera_frame = sensor_frames(hand)
     angles, miss, normal = _laser_roots(hand, q0, target, mesh, memo)
+    postures = _laser_postures(hand, q0, target, normal, angles, memo, grazing_deg, min_range)
     if mesh is not None:
-        beams = _laser_beams(hand, q0, target, normal, angles, memo, grazing_deg, min_range)
-        q0 = back_off_fingers(hand, q0, mesh, standoff, clear_of=beams)
+        beams = [[T_L[:3, 3], target] for T_L, why in postures if not why]
+        q0 = back_off_fingers(hand, q0, mesh, standoff, clear_of=np.array(beams) if beams else None)
     laser_dofs = hand.finger_dofs("laser")
     lasers = [q0.copy() for _ in angles]
     for q_laser, theta in zip(lasers, angles, strict=True):
@@ -481,19 +482,12 @@ def aimings(
         occluders = hand_occluders(hand, q0)  # the sensing fingers' own heads are left out of these
         hand_caster = ray_caster(occluders)
     check_errors = errors.only("contrast") if verify else None
-    cos_grazing = np.cos(np.radians(grazing_deg))
     # The failure reported is the one that got furthest: (stage, reason), highest stage wins.
     failure = (0, "occluded: the laser reaches the target only through the object or grazing it")
-    for q_laser in lasers:
-        T_L = hand.frame_pose(q_laser, laser_frame)
-        beam = target - T_L[:3, 3]
-        if normal is not None and beam @ normal < cos_grazing * np.linalg.norm(beam):
+    for q_laser, (T_L, why) in zip(lasers, postures, strict=True):
+        if why == _GRAZING:
             continue
-        if np.linalg.norm(beam) < min_range:
-            why = (
-                f"too_close: the laser is {np.linalg.norm(beam) * 1e3:.1f} mm from the target; its "
-                f"housing needs {min_range * 1e3:.0f} mm"
-            )
+        if why:
             failure = max(failure, (1, why))
             continue
         why = _check_beam(T_L, target, caster, hand_caster) or _clash_text(hand, q_laser, "laser")
@@ -563,25 +557,38 @@ def _laser_roots(hand, q0, target, mesh, memo):
     return (*memo[key], memo.get("normal"))
 
 
-def _laser_beams(hand, q0, target, normal, angles, memo, grazing_deg, min_range):
-    """The laser's beams ``(s, 2, 3)`` (origin, ``target``) from its postures ``angles`` that meet the
-    surface off grazing and beyond ``min_range``: what the grasping fingers back off out of
-    (:func:`back_off_fingers`'s ``clear_of``); None when no posture is left."""
+def _laser_postures(hand, q0, target, normal, angles, memo, grazing_deg, min_range):
+    """The laser's pose ``(4, 4)`` at each of its postures ``angles`` and why it cannot light
+    ``target`` from there: ``""`` when it can, ``_GRAZING`` when its beam meets the surface beyond
+    ``grazing_deg`` from the ``normal`` (None: not checked), else that it is nearer than ``min_range``.
+    Kept in ``memo``: the grasping fingers back off out of the beams of the postures that can light
+    it (:func:`back_off_fingers`'s ``clear_of``), and the aiming then tries those."""
     laser_dofs = hand.finger_dofs("laser")
-    key = ("beams", q0[laser_dofs].tobytes(), float(grazing_deg), float(min_range))
+    key = ("postures", q0[laser_dofs].tobytes(), float(grazing_deg), float(min_range))
     if key not in memo:
         laser_frame, _ = sensor_frames(hand)
-        beams = []
+        cos_grazing = np.cos(np.radians(grazing_deg))
+        postures = []
         for theta in angles:
             q_laser = q0.copy()
             q_laser[laser_dofs] = theta
-            origin = hand.frame_pose(q_laser, laser_frame)[:3, 3]
-            beam = target - origin
-            length = np.linalg.norm(beam)
-            if beam @ normal >= np.cos(np.radians(grazing_deg)) * length and length >= min_range:
-                beams.append([origin, target])
-        memo[key] = np.array(beams) if beams else None
+            T_L = hand.frame_pose(q_laser, laser_frame)
+            beam = target - T_L[:3, 3]
+            why = ""
+            if normal is not None and beam @ normal < cos_grazing * np.linalg.norm(beam):
+                why = _GRAZING
+            elif np.linalg.norm(beam) < min_range:
+                why = (
+                    f"too_close: the laser is {np.linalg.norm(beam) * 1e3:.1f} mm from the target; its "
+                    f"housing needs {min_range * 1e3:.0f} mm"
+                )
+            postures.append((T_L, why))
+        memo[key] = postures
     return memo[key]
+
+
+# :func:`_laser_postures`' verdict on a posture whose beam grazes the surface (skipped unreported).
+_GRAZING = "grazing"
 
 
 def measure_contact(
@@ -668,7 +675,7 @@ def back_off_fingers(hand, q, mesh, standoff: float = 0.02, clear_of=None) -> np
     object keep their joints, so backing off twice changes nothing.
 
     ``clear_of`` ``(s, 2, 3) float``, optional: segments (the laser's beams to its target, start and
-    end; :func:`_laser_beams`) that the grasping fingers' links should keep out of. A finger whose
+    end; :func:`_laser_postures`) that the grasping fingers' links should keep out of. A finger whose
     links, backed off, still come within ``_BEAM_CLEARANCE`` of one (the links as the capsules that
     hold them, :func:`graspopt.vision.occlusion.finger_capsules`) turns one joint from there by the
     smallest of ``_TURNS`` that clears them all and leaves its tip off the surface; where none does
