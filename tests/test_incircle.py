@@ -966,10 +966,12 @@ def test_best_centre_is_never_worse_than_the_incentre(seed, rule):
         np.testing.assert_allclose(
             Contacts(pts[b], nrm[b], mu[b]).angular_margin(best.internal[b]), best.cone_margin[b], atol=1e-9
         )
-    # A best centre other than the incentre comes from the search: every finger carries its share.
+    # A best centre other than the incentre comes from the search: every finger carries its share
+    # (to rounding relative to the total: seed 4 puts one at 5 % less 1.3e-12 of it).
     found = np.flatnonzero(best.feasible)
     shares = np.einsum("bij,bij->bi", best.internal[found], unit[found])
-    squeezed = (shares >= 0.05 * shares.sum(axis=1, keepdims=True) - 1e-12).all(axis=1)
+    total = shares.sum(axis=1, keepdims=True)
+    squeezed = (shares >= (0.05 - 1e-10) * total).all(axis=1)
     incentre = np.abs(best.internal[found] - inc.internal[found]).max(axis=(1, 2)) <= 1e-12
     assert (squeezed | incentre).all()
 
