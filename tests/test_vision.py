@@ -1569,10 +1569,12 @@ def test_nearest_beams_agrees_with_every_posture_directly(paper_hand):
 
     frame, _ = sensor_frames(paper_hand)
     dofs = np.asarray(paper_hand.finger_dofs("laser"))
-    origins, axes = _grid_beams(paper_hand, frame, dofs, (36, 12))
+    origins, axes, products = _grid_beams(paper_hand, frame, dofs, (36, 12))
     _, poses = grid_poses(paper_hand, frame, dofs, (36, 12))
     np.testing.assert_array_equal(origins, poses[:, :3, 3])
     np.testing.assert_array_equal(axes, poses[:, :3, 2])
+    np.testing.assert_allclose(products[0], np.einsum("mk,mk->m", origins, origins), rtol=1e-15)
+    np.testing.assert_allclose(products[1], np.einsum("mk,mk->m", origins, axes), rtol=0, atol=1e-16)
     for name, offset in (("random/003", (0.0, 0.0, 0.07)), ("random/011", (0.01, -0.02, 0.06))):
         _, points, normals = _placed_surface(name, offset, 2000, seed=5)
         best, cos, dist = _brute_force_beams(points, normals, origins, axes)
@@ -1587,6 +1589,11 @@ def test_nearest_beams_agrees_with_every_posture_directly(paper_hand):
         # answer where the nearest does, and a miss beyond 15 degrees where it does not.
         within = cos >= np.cos(np.radians(15.0))
         pruned = _nearest_beams(points, normals, origins, axes, 75.0, 15.0)
+        # The screen's call, with the beams' cached products, gives the same bits.
+        for got, expected in zip(
+            _nearest_beams(points, normals, origins, axes, 75.0, 15.0, products), pruned, strict=True
+        ):
+            np.testing.assert_array_equal(got, expected)
         np.testing.assert_array_equal(pruned[0][within], found[0][within])
         np.testing.assert_array_equal(pruned[1][within], found[1][within])
         np.testing.assert_array_equal(pruned[2][within], found[2][within])

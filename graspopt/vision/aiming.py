@@ -983,7 +983,7 @@ def laser_reachable(
     normals = as_rows(normals, "normals", len(points))
     min_range = max(min_range, _HOUSING_STANDOFF)
     laser_frame, _ = sensor_frames(hand)
-    origins, axes = _grid_beams(hand, laser_frame, np.asarray(hand.finger_dofs("laser")), grid)
+    origins, axes, products = _grid_beams(hand, laser_frame, np.asarray(hand.finger_dofs("laser")), grid)
     ok = np.ones(len(points), dtype=bool)
     if crease_clearance > 0:
         # Asked only whether a crease lies within the clearance (a bounded search), with slack so
@@ -993,7 +993,7 @@ def laser_reachable(
     idx = np.flatnonzero(ok)
     min_cos = np.cos(np.radians(max_miss_deg))
     best, best_cos, best_dist = _nearest_beams(
-        points[idx], normals[idx], origins, axes, grazing_deg, max_miss_deg
+        points[idx], normals[idx], origins, axes, grazing_deg, max_miss_deg, products
     )
     aimed = (best_cos >= min_cos) & (best_dist >= min_range)
     ok[idx[~aimed]] = False
@@ -1006,16 +1006,22 @@ def laser_reachable(
 
 
 def _grid_beams(hand, frame: str, dofs, grid):
-    """The origins and directions ``(m, 3)`` of the laser's beams on :func:`grid_poses`'s grid, as
-    contiguous arrays (a matrix product with the poses' strided columns is several times slower),
-    cached with the poses."""
+    """The origins ``o`` and directions ``a`` ``(m, 3)`` of the laser's beams on :func:`grid_poses`'s
+    grid, as contiguous arrays (a matrix product with the poses' strided columns is several times
+    slower), and their products ``(o . o, o . a)``, ``(2, m)`` (:func:`_nearest_beams`), cached with the
+    poses."""
     _, poses = grid_poses(hand, frame, dofs, grid)
     tables = _GRID_BEAMS.setdefault(hand, {})
     cached = tables.get(id(poses))
     if cached is None or cached[0] is not poses:
-        beams = np.ascontiguousarray(poses[:, :3, 3]), np.ascontiguousarray(poses[:, :3, 2])
-        cached = tables[id(poses)] = (poses, *beams)
-    return cached[1], cached[2]
+        origins, axes = np.ascontiguousarray(poses[:, :3, 3]), np.ascontiguousarray(poses[:, :3, 2])
+        cached = tables[id(poses)] = (poses, origins, axes, _beam_products(origins, axes))
+    return cached[1:]
+
+
+def _beam_products(origins, axes) -> np.ndarray:
+    """``(o . o, o . a)`` of each beam, ``(2, m)``."""
+    return np.stack([(origins**2).sum(axis=1), (origins * axes).sum(axis=1)])
 
 
 _GRID_BEAMS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
@@ -1024,10 +1030,10 @@ _GRID_BEAMS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 # Points per block of :func:`_nearest_beams` at most: its (block, beams kept) temporaries stay within
 # the CPU's cache instead of streaming megabytes per product, and the blocks are few (each costs a
 # dozen NumPy calls; the screen asks ~130 points a call).
-_BEAM_BLOCK = 128
+_BEAM_BLOCK = 256
 
 
-def _nearest_beams(points, normals, origins, axes, grazing_deg, max_miss_deg=180.0):
+def _nearest_beams(points, normals, origins, axes, grazing_deg, max_miss_deg=180.0, products=None):
     """For each point ``(n, 3)``, the laser posture (of ``origins, axes (m, 3)``) whose beam passes
     nearest it by angle, among those lighting it from its lit side within ``grazing_deg``.
 
@@ -1038,6 +1044,8 @@ def _nearest_beams(points, normals, origins, axes, grazing_deg, max_miss_deg=180
     ``max_miss_deg`` the answer is the full search's (the same products, element by element, on the
     beams kept, in their order); elsewhere its cosine is below ``cos(max_miss_deg)``.
 
+    ``products`` are the beams' :func:`_beam_products` (computed here when not given).
+
     Returns ``best (n,) int``, the cosine of that angle ``(n,)`` (``-inf`` where no posture ranked
     lights the point) and the distance from that posture ``(n,)``.
     """
@@ -1046,8 +1054,7 @@ def _nearest_beams(points, normals, origins, axes, grazing_deg, max_miss_deg=180
     blocks = _point_blocks(points, _BEAM_BLOCK)
     if not blocks:
         return best, best_cos, best_dist
-    o2 = (origins**2).sum(axis=1)
-    oa = (origins * axes).sum(axis=1)
+    o2, oa = _beam_products(origins, axes) if products is None else products
     cos_grazing = np.cos(np.radians(grazing_deg))
     ranked = _beams_within(points, blocks, origins, axes, o2, oa, np.radians(max_miss_deg))
     for block, kept in zip(blocks, ranked, strict=True):
