@@ -1028,8 +1028,9 @@ _GRID_BEAMS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 
 
 # Points per block of :func:`_nearest_beams` at most: its (block, beams kept) temporaries stay within
-# the CPU's cache instead of streaming megabytes per product, and the blocks are few (each costs a
-# dozen NumPy calls; the screen asks ~130 points a call).
+# the CPU's cache (under 1 MB) instead of streaming megabytes per product, and the blocks are few (each
+# costs a dozen NumPy calls): the screen's calls, ~130 points past the crease test, are one block (256
+# was 3 % faster than 128 over the planner's screens on random 000-019, 512 and more no faster).
 _BEAM_BLOCK = 256
 
 
