@@ -1471,9 +1471,6 @@ def test_occluders_ray_scene_from_arrays_is_the_one_trimesh_would_build(paper_ha
     reference = RayCaster(trimesh.Trimesh(occluders.vertices.copy(), occluders.faces.copy(), process=False))
     np.testing.assert_array_equal(fast.face_normals, reference.face_normals)
     np.testing.assert_array_equal(fast.face_corners, reference.face_corners)
-    scenes = fast._first.__self__, reference._first.__self__  # the embree scenes' float32 framing
-    assert scenes[0].scale == scenes[1].scale
-    np.testing.assert_array_equal(scenes[0].origin, scenes[1].origin)
     rng = np.random.default_rng(3)
     origins = occluders.centroid + rng.normal(scale=0.1, size=(300, 3))
     directions = occluders.centroid - origins + rng.normal(scale=0.02, size=(300, 3))
@@ -1482,6 +1479,59 @@ def test_occluders_ray_scene_from_arrays_is_the_one_trimesh_would_build(paper_ha
     assert (tri >= 0).sum() > 100
     for got, expected in zip((tri, distance), reference.first_distances(origins, directions), strict=True):
         np.testing.assert_array_equal(got, expected)
+    scenes = fast._first.__self__, reference._first.__self__  # the embree scenes' float32 framing
+    assert scenes[0].scale == scenes[1].scale
+    np.testing.assert_array_equal(scenes[0].origin, scenes[1].origin)
+
+
+def test_occluders_caster_skips_only_rays_clear_of_the_links(paper_hand):
+    """The occluders' caster skips the rays that pass clear of the links' capsules (up to ``within``,
+    a nearer hit known) and builds its scene at the first ray that does not: its hits are a plain
+    caster's on the same mesh, bit for bit, wherever they are nearer than ``within``; the first hits
+    among it and an object are the plain ones."""
+    from graspopt.vision import hand_occluders
+    from graspopt.vision.rays import first_distances_among, ray_caster
+
+    occluders = hand_occluders(paper_hand, finger1_aside(paper_hand, twist=-0.5))
+    culled = ray_caster(occluders)
+    plain = RayCaster(occluders, _from_arrays=True)
+    rng = np.random.default_rng(4)
+    far = occluders.centroid + np.array([0.0, 0.0, 0.5])
+    clear = rng.normal(size=(50, 3)) * [0.1, 0.1, 0.0] + [0.0, 0.0, 1.0]
+    clear /= np.linalg.norm(clear, axis=1, keepdims=True)
+    tri, distance = culled.first_distances(np.tile(far, (50, 1)), clear)  # up and away from the hand
+    assert (tri == -1).all() and np.isinf(distance).all() and culled._first is None
+    # Rays at the links' vertices (through a link or grazing past it) and at random points near them.
+    aims = np.concatenate(
+        [
+            occluders.vertices[rng.choice(len(occluders.vertices), 300)],
+            occluders.centroid + rng.normal(scale=0.04, size=(300, 3)),
+        ]
+    )
+    origins = aims + rng.normal(scale=0.1, size=aims.shape)
+    directions = aims - origins + rng.normal(scale=1e-3, size=aims.shape)
+    directions /= np.linalg.norm(directions, axis=1, keepdims=True)
+    want_tri, want = plain.first_distances(origins, directions)
+    assert 200 < (want_tri >= 0).sum() < 500
+    for got, expected in zip(culled.first_distances(origins, directions), (want_tri, want), strict=True):
+        np.testing.assert_array_equal(got, expected)
+    within = np.where(rng.random(len(aims)) < 0.5, want * rng.uniform(0.5, 1.5, len(aims)), np.inf)
+    within[np.isinf(within)] = rng.uniform(0.0, 0.3, np.isinf(within).sum())
+    tri, distance = culled.first_distances(origins, directions, within=within)
+    before = want < within
+    assert 50 < before.sum() < (want_tri >= 0).sum()
+    np.testing.assert_array_equal(tri[before], want_tri[before])
+    np.testing.assert_array_equal(distance[before], want[before])
+    skipped = tri != want_tri
+    assert skipped.sum() > 20 and (tri[skipped] == -1).all() and (want[skipped] >= within[skipped]).all()
+    # An object across some of the rays: the first hits among it and the hand are the plain ones.
+    ball = trimesh.creation.icosphere(subdivisions=3, radius=0.03)
+    ball.apply_translation(occluders.centroid + np.array([0.0, 0.0, 0.05]))
+    among = first_distances_among((ray_caster(ball), culled), origins, directions)
+    reference = first_distances_among((ray_caster(ball), plain), origins, directions)
+    for got, expected in zip(among, reference, strict=True):
+        np.testing.assert_array_equal(got, expected)
+    assert 0 < (among[1] == 0).sum() and 0 < (among[1] == 1).sum()
 
 
 def test_aimings_reuse_what_the_grasping_fingers_do_not_change(paper_hand, monkeypatch):

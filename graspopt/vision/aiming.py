@@ -890,7 +890,7 @@ def view_scores(
 def _first_hit_before(caster, origin, target) -> bool:
     """Whether a ray from ``origin`` meets ``caster``'s mesh before reaching ``target`` (0.1 mm)."""
     length = np.linalg.norm(target - origin)
-    _, distance = caster.first_hits(origin[None], ((target - origin) / length)[None])
+    _, distance = caster.first_hits(origin[None], ((target - origin) / length)[None], within=length)
     return bool(distance[0] < length - 1e-4)
 
 

@@ -42,10 +42,29 @@ def _primitive_mesh(geometry):
     return None
 
 
+def _core(geometry):
+    """``(half length, radius)`` of the capsule along its own z axis that holds a coal Cylinder,
+    Sphere, Box or Capsule (and :func:`_primitive_mesh`'s mesh of it); None for other shapes."""
+    kind = type(geometry).__name__
+    if kind in ("Cylinder", "Capsule"):
+        return geometry.halfLength, geometry.radius
+    if kind == "Sphere":
+        return 0.0, geometry.radius
+    if kind == "Box":
+        return 0.0, float(np.linalg.norm(geometry.halfSide))
+    return None
+
+
+def _core_ends(half: float) -> list:
+    """The end points ``(2, 3)`` of a core's axis of half length ``half``, in its own frame."""
+    return [[0.0, 0.0, -half], [0.0, 0.0, half]]
+
+
 def _local_meshes(hand):
     """The hand's occluding primitives, stacked: ``(vertices (v, 3), faces (f, 3), owner (v,), geometry
-    indices (g,))``, each vertex in the frame of its geometry ``owner`` (an index into the last
-    array); cached per hand. Links carried by a sensing finger and meshed links (Allegro,
+    indices (g,), capsule ends (g, 2, 3), capsule radii (g,))``, each vertex in the frame of its
+    geometry ``owner`` (an index into the geometry indices), each capsule (:func:`_core`) in its
+    geometry's; cached per hand. Links carried by a sensing finger and meshed links (Allegro,
     TriFinger) are left out."""
     cached = _LOCAL_MESHES.get(hand)
     if cached is None:
@@ -53,11 +72,14 @@ def _local_meshes(hand):
         if model is None:
             raise GraspError(f"hand {hand.name!r} has no collision model: its links cannot occlude")
         sensing = _sensing_joints(hand)
-        vertices, faces, owner, indices, offset = [], [], [], [], 0
+        vertices, faces, owner, indices, ends, radii, offset = [], [], [], [], [], [], 0
         for i, g in enumerate(model.geometryObjects):
             mesh = _primitive_mesh(g.geometry)
             if mesh is None or _moved_by(hand.model, int(g.parentJoint), sensing):
                 continue
+            half, radius = _core(g.geometry)
+            ends.append(_core_ends(half))
+            radii.append(radius)
             vertices.append(np.asarray(mesh.vertices))
             faces.append(np.asarray(mesh.faces) + offset)
             owner.append(np.full(len(mesh.vertices), len(indices)))
@@ -65,7 +87,14 @@ def _local_meshes(hand):
             offset += len(mesh.vertices)
         if not indices:
             raise GraspError(f"hand {hand.name!r} has no primitive links to occlude with")
-        cached = (np.concatenate(vertices), np.concatenate(faces), np.concatenate(owner), np.array(indices))
+        cached = (
+            np.concatenate(vertices),
+            np.concatenate(faces),
+            np.concatenate(owner),
+            np.array(indices),
+            np.array(ends),
+            np.array(radii),
+        )
         _LOCAL_MESHES[hand] = cached
     return cached
 
@@ -114,16 +143,18 @@ def hand_occluders(hand, q):
     key = q.tobytes()
     if key in per_hand:
         return per_hand[key]
-    vertices, faces, owner, indices = _local_meshes(hand)
+    vertices, faces, owner, indices, local_ends, radii = _local_meshes(hand)
     data, geom_data = thread_data(hand)
     pin.updateGeometryPlacements(hand.model, data, hand.collision_model, geom_data, q)
     placements = np.array([geom_data.oMg[int(i)].homogeneous for i in indices])  # (g, 4, 4)
     R, t = placements[owner, :3, :3], placements[owner, :3, 3]
     posed = np.einsum("vij,vj->vi", R, vertices) + t
     result = trimesh.Trimesh(posed, faces, process=False)
-    # Closed primitives at finite placements: its ray scene (every caller casts rays at it) is
-    # built without the watertightness check a mesh from elsewhere needs.
-    ray_caster(result, closed=True)
+    # Closed primitives at finite placements: its ray caster (every caller casts rays at it) is
+    # made without the watertightness check a mesh from elsewhere needs, and knows the capsules
+    # that hold the links, so that it skips the rays that pass clear of them.
+    ends = np.einsum("gij,gej->gei", placements[:, :3, :3], local_ends) + placements[:, None, :3, 3]
+    ray_caster(result, closed=True, capsules=(ends, radii))
     if len(per_hand) >= _POSED_CACHE:
         per_hand.pop(next(iter(per_hand)))
     per_hand[key] = result
@@ -166,18 +197,12 @@ def _finger_cores(hand):
         indices, ends, radii, fingers = [], [], [], []
         for f, name in enumerate(hand.grasping_fingers):
             for i in sorted(carried_geometries(hand, geometries, hand.fingers[name])):
-                geometry = geometries[i].geometry
-                kind = type(geometry).__name__
-                if kind in ("Cylinder", "Capsule"):
-                    half, radius = geometry.halfLength, geometry.radius
-                elif kind == "Sphere":
-                    half, radius = 0.0, geometry.radius
-                elif kind == "Box":
-                    half, radius = 0.0, float(np.linalg.norm(geometry.halfSide))
-                else:
+                core = _core(geometries[i].geometry)
+                if core is None:
                     continue
+                half, radius = core
                 indices.append(i)
-                ends.append([[0.0, 0.0, -half], [0.0, 0.0, half]])
+                ends.append(_core_ends(half))
                 radii.append(radius)
                 fingers.append(f)
         cached = _CORES[hand] = (

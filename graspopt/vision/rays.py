@@ -28,15 +28,25 @@ class RayCaster:
     Warns (``RuntimeWarning``) when only trimesh's pure-Python backend is available.
     """
 
-    def __init__(self, mesh, _rigid_copy_of=None, _from_arrays: bool = False):
+    def __init__(self, mesh, _rigid_copy_of=None, _from_arrays: bool = False, _capsules=None):
         vertices, faces = np.asarray(mesh.vertices, dtype=np.float64), np.asarray(mesh.faces)
+        self._capsules = None
+        embree = type(mesh.ray).__module__.endswith("ray_pyembree")
+        if _capsules is not None and _from_arrays and embree:
+            # Most rays pass clear of the capsules: the scene, the normals and the corners are made
+            # (from copies of the arrays, which later edits of the mesh do not reach) at the first
+            # ray that does not.
+            self._capsules = _Capsules(*_capsules)
+            self._arrays = vertices.copy(), faces.copy()
+            self._first = None
+            return
         if _rigid_copy_of is not None:
             # A rigid copy (:func:`placed_copy`) asks its original's scene, the rays moved into the
             # original's frame: x_original = R^T (x - t), which is (x - t) @ R row by row.
             original, pose = _rigid_copy_of
             R, t, first = pose[:3, :3], pose[:3, 3], original._first
             self._first = lambda origins, directions: first((origins - t) @ R, directions @ R)
-        elif type(mesh.ray).__module__.endswith("ray_pyembree"):
+        elif embree:
             # trimesh's embree intersector re-validates its cached scene (a hash of the mesh) on
             # every query; embreex's own scene, built as trimesh builds it, skips that. It keeps no
             # reference to the mesh, so the cache of casters by mesh lets both go together.
@@ -59,7 +69,18 @@ class RayCaster:
         # Each face's first corner: a point of its plane, for the float64 hit distance.
         self.face_corners = vertices[faces[:, 0]]
 
-    def first_hits(self, origins, directions, faces: bool = False):
+    @functools.cached_property
+    def face_normals(self) -> np.ndarray:
+        """Unit normals ``(m, 3)`` of the faces (of a caster with capsules: computed at first use)."""
+        return _face_normals(*self._arrays)
+
+    @functools.cached_property
+    def face_corners(self) -> np.ndarray:
+        """Each face's first corner ``(m, 3)`` (of a caster with capsules: taken at first use)."""
+        vertices, faces = self._arrays
+        return vertices[faces[:, 0]]
+
+    def first_hits(self, origins, directions, faces: bool = False, within=None):
         """First intersection of each ray with the mesh.
 
         Parameters
@@ -68,6 +89,8 @@ class RayCaster:
             Ray origins and unit directions.
         faces : bool
             Also return the index of the triangle hit (-1 where the ray misses).
+        within : (n,) float or float, optional
+            See :meth:`first_distances`.
 
         Returns
         -------
@@ -76,15 +99,36 @@ class RayCaster:
         distance : (n,) float
             Distance from the origin to the hit (``inf`` where it misses).
         """
-        tri, distance = self.first_distances(origins, directions)
+        tri, distance = self.first_distances(origins, directions, within)
         points = origins + np.where(tri >= 0, distance, np.nan)[:, None] * directions
         if faces:
             return points, distance, tri
         return points, distance
 
-    def first_distances(self, origins, directions):
+    def first_distances(self, origins, directions, within=None):
         """Index of the first triangle each ray hits ``(n,) int`` (-1 where it misses) and the distance
-        to the hit ``(n,) float`` (``inf`` where it misses)."""
+        to the hit ``(n,) float`` (``inf`` where it misses).
+
+        ``within`` ``(n,) float`` (or one float), optional: only hits nearer than this matter to the
+        caller (a nearer hit on another body is known). A caster with capsules (the hand's links,
+        :func:`ray_caster`'s ``capsules``) reports a ray that passes clear of them up to there as a
+        miss without casting it; any other caster ignores it.
+        """
+        if self._capsules is None:
+            return self._cast(origins, directions)
+        near = self._capsules.near(origins, directions, within)
+        if near.all():
+            return self._cast(origins, directions)
+        tri, distance = np.full(len(origins), -1, dtype=np.int32), np.full(len(origins), np.inf)
+        if near.any():
+            tri[near], distance[near] = self._cast(origins[near], directions[near])
+        return tri, distance
+
+    def _cast(self, origins, directions):
+        """:meth:`first_distances` of every ray."""
+        if self._first is None:  # a caster with capsules, at its first ray near them
+            vertices, faces = self._arrays
+            self._first = _EmbreeScene(vertices, faces, _bounds_diagonal(vertices, faces)).first_triangles
         tri = np.asarray(self._first(origins, directions))
         if len(tri) == 1:  # one ray (a beam, a line of sight), the most common query
             return tri, np.array([self._plane_distance(int(tri[0]), origins[0], directions[0])])
@@ -119,6 +163,49 @@ class RayCaster:
         return np.einsum("ij,ij->i", normals, self.face_corners[face] - origins) / np.einsum(
             "ij,ij->i", normals, directions
         )
+
+
+class _Capsules:
+    """Capsules that hold a mesh's triangles (the hand's links), to tell the rays that pass clear of it.
+
+    The radii are widened by a thousandth of the capsules' size: far more than the float32 rounding
+    of the embree scene (about 1e-7 of it), so a ray clear of them misses the scene, and one that is
+    clear up to ``within`` can only hit it further on (its hit distance, taken on the hit face's
+    float64 plane, could come short of ``within`` only for a face met at under about 1e-4 rad).
+    """
+
+    def __init__(self, ends, radii):
+        ends = np.asarray(ends, dtype=np.float64).reshape(-1, 2, 3)
+        radii = np.asarray(radii, dtype=np.float64)
+        size = float(np.linalg.norm(np.ptp(ends.reshape(-1, 3), axis=0))) + 2.0 * float(radii.max())
+        self.start = ends[:, 0]  # (g, 3)
+        self.axis = ends[:, 1] - ends[:, 0]  # (g, 3)
+        self.axis_sq = np.einsum("gk,gk->g", self.axis, self.axis)
+        self.reach_sq = (radii + 1e-3 * size) ** 2
+
+    def near(self, origins, directions, within=None) -> np.ndarray:
+        """Whether each ray ``o + t d`` with ``0 <= t <= within`` (``inf`` by default) comes within
+        the widened radius of a capsule's axis: ``(n,) bool``.
+
+        The closest points of the ray segment and each axis ``a + s v`` (``0 <= s <= 1``): ``s``
+        from the lines' closest points clamped, then ``t`` from ``s`` and ``s`` from ``t``, each
+        clamped (Ericson, *Real-Time Collision Detection*, 5.1.9; parallel lines start from
+        ``s = 0``; a sphere's axis is a point).
+        """
+        w = origins[:, None, :] - self.start  # (n, g, 3)
+        d_v = directions @ self.axis.T  # (n, g)
+        d_w = np.einsum("nk,ngk->ng", directions, w)
+        v_w = np.einsum("ngk,gk->ng", w, self.axis)
+        vv = self.axis_sq
+        denominator = vv - d_v * d_v  # |v|^2 sin^2 of the angle between the ray and the axis
+        with np.errstate(divide="ignore", invalid="ignore"):
+            s = np.where(denominator > 1e-12 * vv, (v_w - d_w * d_v) / denominator, 0.0)
+            s = np.clip(s, 0.0, 1.0)
+            length = np.inf if within is None else np.broadcast_to(within, len(origins))[:, None]
+            t = np.clip(s * d_v - d_w, 0.0, length)
+            s = np.clip(np.where(vv > 0.0, (v_w + t * d_v) / vv, 0.0), 0.0, 1.0)
+        gap = w + t[..., None] * directions[:, None, :] - s[..., None] * self.axis
+        return (np.einsum("ngk,ngk->ng", gap, gap) < self.reach_sq).any(axis=1)
 
 
 def _face_normals(vertices, faces) -> np.ndarray:
@@ -187,7 +274,7 @@ class _EmbreeScene:
 _CASTERS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 
 
-def ray_caster(mesh, *, closed: bool = False) -> RayCaster:
+def ray_caster(mesh, *, closed: bool = False, capsules=None) -> RayCaster:
     """The :class:`RayCaster` of a mesh, checked (:func:`graspopt.objects.check_mesh`) and built once
     per version of the mesh's data and ray backend, so repeated measurements skip both. A rigid copy
     made by :func:`placed_copy`, unchanged since, queries its original's scene instead.
@@ -195,7 +282,13 @@ def ray_caster(mesh, *, closed: bool = False) -> RayCaster:
     ``closed=True`` is for a mesh made from arrays that is closed and finite by construction (the hand's
     occluders, :func:`graspopt.vision.hand_occluders`: a new one for each posture of the fingers): the
     check is skipped and the caster built from its vertices and faces alone, without trimesh's
-    caches (the same normals and scene, in a third of the time)."""
+    caches (the same normals and scene, in a third of the time).
+
+    ``capsules`` ``(ends (g, 2, 3), radii (g,))``, with ``closed``: capsules (axis end points and
+    radii) that hold every triangle of the mesh. A ray that passes clear of them is not cast (up to
+    the ``within`` of :meth:`RayCaster.first_distances`: a nearer hit already found), and the scene
+    is built at the first ray that does not: most rays at the hand's links pass clear of them, and
+    many postures of the fingers never need their scene. The hits are those of the plain caster."""
     if not hasattr(mesh, "ray"):
         raise GraspError(f"mesh must be a trimesh.Trimesh, got {type(mesh).__name__}")
     key = (hash(mesh), id(mesh.ray))
@@ -206,7 +299,7 @@ def ray_caster(mesh, *, closed: bool = False) -> RayCaster:
     if original is None:
         if not closed:
             check_mesh(mesh)
-        caster = RayCaster(mesh, _from_arrays=closed)
+        caster = RayCaster(mesh, _from_arrays=closed, _capsules=capsules if closed else None)
     else:
         caster = RayCaster(mesh, _rigid_copy_of=(ray_caster(original[0]), original[1]))
     _CASTERS[mesh] = (key, caster)
@@ -275,7 +368,7 @@ def first_distances_among(casters, origins, directions):
     faces, distance = casters[0].first_distances(origins, directions)
     source = np.where(faces >= 0, 0, -1)
     for k, caster in enumerate(casters[1:], start=1):
-        tri, d = caster.first_distances(origins, directions)
+        tri, d = caster.first_distances(origins, directions, within=distance)
         closer = d < distance
         if closer.any():  # often not (the hand's links, off most rays)
             distance[closer], source[closer], faces[closer] = d[closer], k, tri[closer]
