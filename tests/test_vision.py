@@ -1485,23 +1485,23 @@ def test_occluders_ray_scene_from_arrays_is_the_one_trimesh_would_build(paper_ha
 
 
 def test_occluders_caster_skips_only_rays_clear_of_the_links(paper_hand):
-    """The occluders' caster skips the rays that pass clear of the links' capsules (up to ``within``,
-    a nearer hit known) and builds its scene at the first ray that does not: its hits are a plain
-    caster's on the same mesh, bit for bit, wherever they are nearer than ``within``; the first hits
-    among it and an object are the plain ones."""
+    """The occluders' caster builds its scene at the first ray that comes near the links' capsules
+    (up to ``within``, a nearer hit known): every ray the capsule test calls clear hits the plain
+    caster's scene (on the same mesh) only beyond ``within``, if at all; until the scene is built,
+    such rays are misses; the hits are the plain caster's, bit for bit, and so are the first hits
+    among it and an object, the object's hits being the ``within`` of the hand's."""
     from graspopt.vision import hand_occluders
     from graspopt.vision.rays import first_distances_among, ray_caster
 
-    occluders = hand_occluders(paper_hand, finger1_aside(paper_hand, twist=-0.5))
-    culled = ray_caster(occluders)
-    plain = RayCaster(occluders, _from_arrays=True)
+    def casters(twist):
+        occluders = hand_occluders(paper_hand, finger1_aside(paper_hand, twist))
+        return occluders, ray_caster(occluders), RayCaster(occluders, _from_arrays=True)
+
+    occluders, culled, plain = casters(-0.5)
     rng = np.random.default_rng(4)
-    far = occluders.centroid + np.array([0.0, 0.0, 0.5])
-    clear = rng.normal(size=(50, 3)) * [0.1, 0.1, 0.0] + [0.0, 0.0, 1.0]
-    clear /= np.linalg.norm(clear, axis=1, keepdims=True)
-    tri, distance = culled.first_distances(np.tile(far, (50, 1)), clear)  # up and away from the hand
-    assert (tri == -1).all() and np.isinf(distance).all() and culled._first is None
-    # Rays at the links' vertices (through a link or grazing past it) and at random points near them.
+    # Rays at the links' vertices (through a link or grazing past it) and at random points near them,
+    # with a nearer hit known on half of them (half to one and a half times their hit's distance)
+    # and a random one on the others.
     aims = np.concatenate(
         [
             occluders.vertices[rng.choice(len(occluders.vertices), 300)],
@@ -1512,26 +1512,40 @@ def test_occluders_caster_skips_only_rays_clear_of_the_links(paper_hand):
     directions = aims - origins + rng.normal(scale=1e-3, size=aims.shape)
     directions /= np.linalg.norm(directions, axis=1, keepdims=True)
     want_tri, want = plain.first_distances(origins, directions)
-    assert 200 < (want_tri >= 0).sum() < 500
-    for got, expected in zip(culled.first_distances(origins, directions), (want_tri, want), strict=True):
-        np.testing.assert_array_equal(got, expected)
+    hit = want_tri >= 0
+    assert 200 < hit.sum() < 500
     within = np.where(rng.random(len(aims)) < 0.5, want * rng.uniform(0.5, 1.5, len(aims)), np.inf)
     within[np.isinf(within)] = rng.uniform(0.0, 0.3, np.isinf(within).sum())
-    tri, distance = culled.first_distances(origins, directions, within=within)
-    before = want < within
-    assert 50 < before.sum() < (want_tri >= 0).sum()
-    np.testing.assert_array_equal(tri[before], want_tri[before])
-    np.testing.assert_array_equal(distance[before], want[before])
-    skipped = tri != want_tri
-    assert skipped.sum() > 20 and (tri[skipped] == -1).all() and (want[skipped] >= within[skipped]).all()
-    # An object across some of the rays: the first hits among it and the hand are the plain ones.
+    near = culled._capsules.near(origins, directions, within)
+    assert culled._capsules.near(origins, directions)[hit].all()
+    assert (hit & ~near).sum() > 50 and (want[~near] >= within[~near]).all()
+    # Clear rays (up and away from the hand; at the links but stopped short of them): no scene.
+    up = rng.normal(size=(50, 3)) * [0.1, 0.1, 0.0] + [0.0, 0.0, 1.0]
+    up /= np.linalg.norm(up, axis=1, keepdims=True)
+    short = hit & ~near
+    for rays in (
+        (np.tile(occluders.centroid + np.array([0.0, 0.0, 0.5]), (50, 1)), up, None),
+        (origins[short], directions[short], within[short]),
+    ):
+        tri, distance = culled.first_distances(*rays[:2], within=rays[2])
+        assert (tri == -1).all() and np.isinf(distance).all() and culled._first is None
+    for got, expected in zip(culled.first_distances(origins, directions), (want_tri, want), strict=True):
+        np.testing.assert_array_equal(got, expected)
+    assert culled._first is not None
+    # An object across some of the rays, before the hand on some: the rays it stops short of the
+    # links first (no scene yet), then all of them.
     ball = trimesh.creation.icosphere(subdivisions=3, radius=0.03)
     ball.apply_translation(occluders.centroid + np.array([0.0, 0.0, 0.05]))
-    among = first_distances_among((ray_caster(ball), culled), origins, directions)
-    reference = first_distances_among((ray_caster(ball), plain), origins, directions)
-    for got, expected in zip(among, reference, strict=True):
-        np.testing.assert_array_equal(got, expected)
-    assert 0 < (among[1] == 0).sum() and 0 < (among[1] == 1).sum()
+    _, culled, plain = casters(-0.6)
+    first = ray_caster(ball).first_distances(origins, directions)[1]
+    stopped = np.isfinite(first) & ~culled._capsules.near(origins, directions, first)
+    assert stopped.sum() > 10
+    for rays in ((origins[stopped], directions[stopped]), (origins, directions)):
+        among = first_distances_among((ray_caster(ball), culled), *rays)
+        reference = first_distances_among((ray_caster(ball), plain), *rays)
+        for got, expected in zip(among, reference, strict=True):
+            np.testing.assert_array_equal(got, expected)
+    assert culled._first is not None and 0 < (among[1] == 0).sum() and 0 < (among[1] == 1).sum()
 
 
 def test_aimings_reuse_what_the_grasping_fingers_do_not_change(paper_hand, monkeypatch):

@@ -30,12 +30,11 @@ class RayCaster:
 
     def __init__(self, mesh, _rigid_copy_of=None, _from_arrays: bool = False, _capsules=None):
         vertices, faces = np.asarray(mesh.vertices, dtype=np.float64), np.asarray(mesh.faces)
-        self._capsules = None
         embree = type(mesh.ray).__module__.endswith("ray_pyembree")
         if _capsules is not None and _from_arrays and embree:
-            # Most rays pass clear of the capsules: the scene, the normals and the corners are made
-            # (from copies of the arrays, which later edits of the mesh do not reach) at the first
-            # ray that does not.
+            # Many postures' rays all pass clear of the capsules: the scene, the normals and the
+            # corners are made (from copies of the arrays, which later edits of the mesh do not
+            # reach) at the first ray that does not.
             self._capsules = _Capsules(*_capsules)
             self._arrays = vertices.copy(), faces.copy()
             self._first = None
@@ -111,18 +110,13 @@ class RayCaster:
 
         ``within`` ``(n,) float`` (or one float), optional: only hits nearer than this matter to the
         caller (a nearer hit on another body is known). A caster with capsules (the hand's links,
-        :func:`ray_caster`'s ``capsules``) reports a ray that passes clear of them up to there as a
-        miss without casting it; any other caster ignores it.
+        :func:`ray_caster`'s ``capsules``) that has not built its scene yet reports rays that pass
+        clear of them up to there as misses without building it; any other caster ignores it.
         """
-        if self._capsules is None:
-            return self._cast(origins, directions)
-        near = self._capsules.near(origins, directions, within)
-        if near.all():
-            return self._cast(origins, directions)
-        tri, distance = np.full(len(origins), -1, dtype=np.int32), np.full(len(origins), np.inf)
-        if near.any():
-            tri[near], distance[near] = self._cast(origins[near], directions[near])
-        return tri, distance
+        if self._first is None and not self._capsules.near(origins, directions, within).any():
+            return np.full(len(origins), -1, dtype=np.int32), np.full(len(origins), np.inf)
+        # Once built, the scene casts every ray: cheaper than telling the clear ones first.
+        return self._cast(origins, directions)
 
     def _cast(self, origins, directions):
         """:meth:`first_distances` of every ray."""
@@ -178,34 +172,58 @@ class _Capsules:
         ends = np.asarray(ends, dtype=np.float64).reshape(-1, 2, 3)
         radii = np.asarray(radii, dtype=np.float64)
         size = float(np.linalg.norm(np.ptp(ends.reshape(-1, 3), axis=0))) + 2.0 * float(radii.max())
+        reach = radii + 1e-3 * size
         self.start = ends[:, 0]  # (g, 3)
         self.axis = ends[:, 1] - ends[:, 0]  # (g, 3)
         self.axis_sq = np.einsum("gk,gk->g", self.axis, self.axis)
-        self.reach_sq = (radii + 1e-3 * size) ** 2
+        self.reach_sq = reach**2
+        # Each capsule's bounding box (g, 3), and the ball that holds them all.
+        self.lower = ends.min(axis=1) - reach[:, None]
+        self.upper = ends.max(axis=1) + reach[:, None]
+        low, high = self.lower.min(axis=0), self.upper.max(axis=0)
+        self.centre, self.radius = 0.5 * (low + high), 0.5 * float(np.linalg.norm(high - low))
 
     def near(self, origins, directions, within=None) -> np.ndarray:
         """Whether each ray ``o + t d`` with ``0 <= t <= within`` (``inf`` by default) comes within
         the widened radius of a capsule's axis: ``(n,) bool``.
 
-        The closest points of the ray segment and each axis ``a + s v`` (``0 <= s <= 1``): ``s``
-        from the lines' closest points clamped, then ``t`` from ``s`` and ``s`` from ``t``, each
-        clamped (Ericson, *Real-Time Collision Detection*, 5.1.9; parallel lines start from
-        ``s = 0``; a sphere's axis is a point).
+        Each ray is cut where it leaves the capsules' ball (``t = |o - centre| + radius``), and only
+        the capsules whose boxes meet the box of all the segments are tried: the closest points of
+        a segment and an axis ``a + s v`` (``0 <= s <= 1``), ``s`` from the lines' closest points
+        clamped, then ``t`` from ``s`` and ``s`` from ``t``, each clamped (Ericson, *Real-Time
+        Collision Detection*, 5.1.9; parallel lines start from ``s = 0``; a sphere's axis is a
+        point). The dot products are matrix products over (ray, capsule) pairs ``(n, k)``.
         """
-        w = origins[:, None, :] - self.start  # (n, g, 3)
-        d_v = directions @ self.axis.T  # (n, g)
-        d_w = np.einsum("nk,ngk->ng", directions, w)
-        v_w = np.einsum("ngk,gk->ng", w, self.axis)
-        vv = self.axis_sq
+        offset = origins - self.centre
+        length = np.sqrt((offset * offset) @ _ONES) + self.radius
+        if within is not None:
+            length = np.minimum(length, within)
+        tips = origins + length[:, None] * directions
+        low = np.minimum(origins, tips).min(axis=0)
+        high = np.maximum(origins, tips).max(axis=0)
+        tried = np.flatnonzero(((self.lower <= high) & (self.upper >= low)).all(axis=1))
+        if not len(tried):
+            return np.zeros(len(origins), dtype=bool)
+        a, v, vv = self.start[tried], self.axis[tried], self.axis_sq[tried]
+        # w = o - a: d.w, v.w and |w|^2 expanded (the gap is compared with radii 1e4 times the
+        # rounding of the expansion).
+        d_v = directions @ v.T
+        d_w = ((origins * directions) @ _ONES)[:, None] - directions @ a.T
+        o_a = origins @ a.T
+        v_w = origins @ v.T - (a * v) @ _ONES
+        w_w = ((origins * origins) @ _ONES)[:, None] - 2.0 * o_a + (a * a) @ _ONES
         denominator = vv - d_v * d_v  # |v|^2 sin^2 of the angle between the ray and the axis
         with np.errstate(divide="ignore", invalid="ignore"):
             s = np.where(denominator > 1e-12 * vv, (v_w - d_w * d_v) / denominator, 0.0)
-            s = np.clip(s, 0.0, 1.0)
-            length = np.inf if within is None else np.broadcast_to(within, len(origins))[:, None]
-            t = np.clip(s * d_v - d_w, 0.0, length)
-            s = np.clip(np.where(vv > 0.0, (v_w + t * d_v) / vv, 0.0), 0.0, 1.0)
-        gap = w + t[..., None] * directions[:, None, :] - s[..., None] * self.axis
-        return (np.einsum("ngk,ngk->ng", gap, gap) < self.reach_sq).any(axis=1)
+            s = np.minimum(np.maximum(s, 0.0), 1.0)
+            t = np.minimum(np.maximum(s * d_v - d_w, 0.0), length[:, None])
+            s = np.minimum(np.maximum(np.where(vv > 0.0, (v_w + t * d_v) / vv, 0.0), 0.0), 1.0)
+        # |w + t d - s v|^2
+        gap_sq = w_w + t * (t + 2.0 * d_w) + s * (s * vv - 2.0 * v_w - 2.0 * t * d_v)
+        return (gap_sq < self.reach_sq[tried]).any(axis=1)
+
+
+_ONES = np.ones(3)
 
 
 def _face_normals(vertices, faces) -> np.ndarray:
