@@ -113,7 +113,7 @@ class RayCaster:
         :func:`ray_caster`'s ``capsules``) that has not built its scene yet reports rays that pass
         clear of them up to there as misses without building it; any other caster ignores it.
         """
-        if self._first is None and not self._capsules.near(origins, directions, within).any():
+        if self._first is None and not self._capsules.any_near(origins, directions, within):
             return np.full(len(origins), -1, dtype=np.int32), np.full(len(origins), np.inf)
         # Once built, the scene casts every ray: cheaper than telling the clear ones first.
         return self._cast(origins, directions)
@@ -182,6 +182,50 @@ class _Capsules:
         self.upper = ends.max(axis=1) + reach[:, None]
         low, high = self.lower.min(axis=0), self.upper.max(axis=0)
         self.centre, self.radius = 0.5 * (low + high), 0.5 * float(np.linalg.norm(high - low))
+        # The same in Python floats, for one ray (a beam, a line of sight: most queries).
+        self._rows = list(
+            zip(
+                self.lower.tolist(),
+                self.upper.tolist(),
+                self.start.tolist(),
+                self.axis.tolist(),
+                self.axis_sq.tolist(),
+                self.reach_sq.tolist(),
+                strict=True,
+            )
+        )
+
+    def any_near(self, origins, directions, within=None) -> bool:
+        """Whether any ray comes near a capsule (:meth:`near`)."""
+        if len(origins) == 1:
+            return self._near_one(origins[0], directions[0], None if within is None else np.ravel(within)[0])
+        return bool(self.near(origins, directions, within).any())
+
+    def _near_one(self, origin, direction, within) -> bool:
+        """:meth:`near` of one ray, in Python floats."""
+        (o0, o1, o2), (d0, d1, d2) = origin.tolist(), direction.tolist()
+        c0, c1, c2 = self.centre.tolist()
+        length = math.sqrt((o0 - c0) ** 2 + (o1 - c1) ** 2 + (o2 - c2) ** 2) + self.radius
+        if within is not None:
+            length = min(length, float(within))
+        e0, e1, e2 = o0 + length * d0, o1 + length * d1, o2 + length * d2
+        low0, low1, low2 = min(o0, e0), min(o1, e1), min(o2, e2)
+        high0, high1, high2 = max(o0, e0), max(o1, e1), max(o2, e2)
+        for (l0, l1, l2), (u0, u1, u2), (a0, a1, a2), (v0, v1, v2), vv, reach_sq in self._rows:
+            if l0 > high0 or l1 > high1 or l2 > high2 or u0 < low0 or u1 < low1 or u2 < low2:
+                continue  # the capsule's box and the segment's are apart
+            w0, w1, w2 = o0 - a0, o1 - a1, o2 - a2
+            d_v = d0 * v0 + d1 * v1 + d2 * v2
+            d_w = d0 * w0 + d1 * w1 + d2 * w2
+            v_w = v0 * w0 + v1 * w1 + v2 * w2
+            denominator = vv - d_v * d_v
+            s = min(max((v_w - d_w * d_v) / denominator, 0.0), 1.0) if denominator > 1e-12 * vv else 0.0
+            t = min(max(s * d_v - d_w, 0.0), length)
+            s = min(max((v_w + t * d_v) / vv, 0.0), 1.0) if vv > 0.0 else 0.0
+            g0, g1, g2 = w0 + t * d0 - s * v0, w1 + t * d1 - s * v1, w2 + t * d2 - s * v2
+            if g0 * g0 + g1 * g1 + g2 * g2 < reach_sq:
+                return True
+        return False
 
     def near(self, origins, directions, within=None) -> np.ndarray:
         """Whether each ray ``o + t d`` with ``0 <= t <= within`` (``inf`` by default) comes within
