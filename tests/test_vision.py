@@ -414,7 +414,8 @@ def test_first_hits_among_takes_the_nearer_body_and_agrees_with_the_box_faces():
 
 
 def test_moving_the_mesh_is_seen_by_the_next_measurement():
-    """The per-mesh ray cache follows edits of the mesh (it is keyed on the mesh's data)."""
+    """The per-mesh ray cache follows edits of the mesh, a new array or one changed in place (it is
+    keyed on the mesh's data)."""
     box = load_object("box")
     laser, cam = rig_poses([0.03, 0.0, 0.0], [-1, 0, 0], 0.1, 0.05)
     before = measure_cross(box, laser, cam)
@@ -422,6 +423,8 @@ def test_moving_the_mesh_is_seen_by_the_next_measurement():
     after = measure_cross(box, laser, cam)
     assert before.valid and after.valid
     assert after.range - before.range == pytest.approx(0.004, abs=1e-9)
+    box.vertices[:, 0] -= 0.002
+    assert measure_cross(box, laser, cam).range - after.range == pytest.approx(0.002, abs=1e-9)
 
 
 # -------------------------------------------------------------------------------- posture
@@ -1155,6 +1158,9 @@ def test_placed_copy_shares_its_originals_scene_and_creases():
     np.testing.assert_allclose(crease_distance(placed, points), crease_distance(plain, points), atol=1e-12)
     placed.vertices[0] += 1e-3
     assert rigid_original(placed) is None
+    other = placed_copy(mesh, pose)
+    mesh.vertices[0] += 1e-3
+    assert rigid_original(other) is None
 
 
 # ------------------------------------------------------------------- stripe ends on creases

@@ -171,17 +171,18 @@ class _Capsules:
     def __init__(self, ends, radii):
         ends = np.asarray(ends, dtype=np.float64).reshape(-1, 2, 3)
         radii = np.asarray(radii, dtype=np.float64)
-        size = float(np.linalg.norm(np.ptp(ends.reshape(-1, 3), axis=0))) + 2.0 * float(radii.max())
-        reach = radii + 1e-3 * size
         self.start = ends[:, 0]  # (g, 3)
-        self.axis = ends[:, 1] - ends[:, 0]  # (g, 3)
-        self.axis_sq = np.einsum("gk,gk->g", self.axis, self.axis)
-        self.reach_sq = reach**2
-        # Each capsule's bounding box (g, 3), and the ball that holds them all.
-        self.lower = ends.min(axis=1) - reach[:, None]
-        self.upper = ends.max(axis=1) + reach[:, None]
-        low, high = self.lower.min(axis=0), self.upper.max(axis=0)
-        self.centre, self.radius = 0.5 * (low + high), 0.5 * float(np.linalg.norm(high - low))
+        self.axis = ends[:, 1] - self.start  # (g, 3)
+        self.axis_sq = (self.axis * self.axis) @ _ONES
+        low, high = np.minimum(self.start, ends[:, 1]), np.maximum(self.start, ends[:, 1])
+        extent = high.max(axis=0) - low.min(axis=0)
+        widest = float(radii.max())
+        reach = radii + 1e-3 * (math.sqrt(extent @ extent) + 2.0 * widest)
+        self.reach_sq = reach * reach
+        # Each capsule's bounding box (g, 3), and a ball that holds them all.
+        self.lower, self.upper = low - reach[:, None], high + reach[:, None]
+        self.centre = 0.5 * (high.max(axis=0) + low.min(axis=0))
+        self.radius = 0.5 * math.sqrt(extent @ extent) + float(reach.max())
         # The same in Python floats, for one ray (a beam, a line of sight: most queries).
         self._rows = list(
             zip(
@@ -333,7 +334,30 @@ class _EmbreeScene:
         return self.scene.run(scaled.astype(np.float32), np.asarray(directions).astype(np.float32))
 
 
-_CASTERS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+class _ByMesh:
+    """Values kept per mesh object, by its identity, each dropped with its mesh: a
+    ``weakref.WeakKeyDictionary`` hashes the mesh's data (trimesh hashes its arrays' hashes) at every
+    lookup."""
+
+    def __init__(self):
+        self._entries = {}
+
+    def get(self, mesh):
+        entry = self._entries.get(id(mesh))
+        return entry[1] if entry is not None and entry[0]() is mesh else None
+
+    def __setitem__(self, mesh, value):
+        key = id(mesh)
+        self._entries[key] = (weakref.ref(mesh, lambda _, key=key: self._entries.pop(key, None)), value)
+
+
+def _data_key(mesh) -> tuple:
+    """The version of the mesh data a ray scene is made of: the trimesh hashes of its vertices and
+    faces (kept by trimesh until an array changes)."""
+    return hash(mesh.vertices), hash(mesh.faces)
+
+
+_CASTERS = _ByMesh()
 
 
 def ray_caster(mesh, *, closed: bool = False, capsules=None) -> RayCaster:
@@ -353,7 +377,7 @@ def ray_caster(mesh, *, closed: bool = False, capsules=None) -> RayCaster:
     many postures of the fingers never need their scene. The hits are those of the plain caster."""
     if not hasattr(mesh, "ray"):
         raise GraspError(f"mesh must be a trimesh.Trimesh, got {type(mesh).__name__}")
-    key = (hash(mesh), id(mesh.ray))
+    key = (_data_key(mesh), id(mesh.ray))
     cached = _CASTERS.get(mesh)
     if cached is not None and cached[0] == key:
         return cached[1]
@@ -368,7 +392,7 @@ def ray_caster(mesh, *, closed: bool = False, capsules=None) -> RayCaster:
     return caster
 
 
-_RIGID_COPIES: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+_RIGID_COPIES = _ByMesh()
 
 
 def placed_copy(mesh, pose):
@@ -382,7 +406,7 @@ def placed_copy(mesh, pose):
     """
     pose = as_pose(pose, "pose")
     placed = mesh.copy().apply_transform(pose)
-    _RIGID_COPIES[placed] = (mesh, pose, hash(mesh), hash(placed))
+    _RIGID_COPIES[placed] = (mesh, pose, _data_key(mesh), _data_key(placed))
     return placed
 
 
@@ -393,7 +417,7 @@ def rigid_original(mesh):
     if entry is None:
         return None
     original, pose, original_key, key = entry
-    if hash(mesh) != key or hash(original) != original_key:
+    if _data_key(mesh) != key or _data_key(original) != original_key:
         return None
     return original, pose
 
