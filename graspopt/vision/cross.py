@@ -275,7 +275,8 @@ def _cast(casters, origins, directions):
     normals = np.full(origins.shape, np.nan)
     for k, caster in enumerate(casters):
         on = source == k
-        normals[on] = caster.face_normals[faces[on]]
+        if on.any():  # the hand's caster makes its normals at the first need (often none)
+            normals[on] = caster.face_normals[faces[on]]
     return points, distance, source, normals
 
 
