@@ -1525,6 +1525,8 @@ def test_occluders_caster_skips_only_rays_clear_of_the_links(paper_hand):
     near = culled._capsules.near(origins, directions, within)
     assert culled._capsules.near(origins, directions)[hit].all()
     assert (hit & ~near).sum() > 50 and (want[~near] >= within[~near]).all()
+    rays = zip(origins[:, None], directions[:, None], within, strict=True)
+    np.testing.assert_array_equal([culled._capsules.any_near(*ray) for ray in rays], near)  # in Python floats
     # Clear rays (up and away from the hand; at the links but stopped short of them): no scene.
     up = rng.normal(size=(50, 3)) * [0.1, 0.1, 0.0] + [0.0, 0.0, 1.0]
     up /= np.linalg.norm(up, axis=1, keepdims=True)
