@@ -371,10 +371,11 @@ def ray_caster(mesh, *, closed: bool = False, capsules=None) -> RayCaster:
     caches (the same normals and scene, in a third of the time).
 
     ``capsules`` ``(ends (g, 2, 3), radii (g,))``, with ``closed``: capsules (axis end points and
-    radii) that hold every triangle of the mesh. A ray that passes clear of them is not cast (up to
-    the ``within`` of :meth:`RayCaster.first_distances`: a nearer hit already found), and the scene
-    is built at the first ray that does not: most rays at the hand's links pass clear of them, and
-    many postures of the fingers never need their scene. The hits are those of the plain caster."""
+    radii) that hold every triangle of the mesh. The scene is built at the first query with a ray
+    that comes near them (up to the ``within`` of :meth:`RayCaster.first_distances`: a nearer hit
+    already found); until then the queries are answered as misses without casting: most rays at
+    the hand's links pass clear of them, and three quarters of the fingers' postures in a plan never
+    need their scene. The answers that matter are those of the plain caster, bit for bit."""
     if not hasattr(mesh, "ray"):
         raise GraspError(f"mesh must be a trimesh.Trimesh, got {type(mesh).__name__}")
     key = (_data_key(mesh), id(mesh.ray))
