@@ -414,7 +414,8 @@ def test_first_hits_among_takes_the_nearer_body_and_agrees_with_the_box_faces():
 
 
 def test_moving_the_mesh_is_seen_by_the_next_measurement():
-    """The per-mesh ray cache follows edits of the mesh (it is keyed on the mesh's data)."""
+    """The per-mesh ray cache follows edits of the mesh, a new array or one changed in place (it is
+    keyed on the mesh's data)."""
     box = load_object("box")
     laser, cam = rig_poses([0.03, 0.0, 0.0], [-1, 0, 0], 0.1, 0.05)
     before = measure_cross(box, laser, cam)
@@ -422,6 +423,8 @@ def test_moving_the_mesh_is_seen_by_the_next_measurement():
     after = measure_cross(box, laser, cam)
     assert before.valid and after.valid
     assert after.range - before.range == pytest.approx(0.004, abs=1e-9)
+    box.vertices[:, 0] -= 0.002
+    assert measure_cross(box, laser, cam).range - after.range == pytest.approx(0.002, abs=1e-9)
 
 
 # -------------------------------------------------------------------------------- posture
@@ -1155,6 +1158,9 @@ def test_placed_copy_shares_its_originals_scene_and_creases():
     np.testing.assert_allclose(crease_distance(placed, points), crease_distance(plain, points), atol=1e-12)
     placed.vertices[0] += 1e-3
     assert rigid_original(placed) is None
+    other = placed_copy(mesh, pose)
+    mesh.vertices[0] += 1e-3
+    assert rigid_original(other) is None
 
 
 # ------------------------------------------------------------------- stripe ends on creases
@@ -1471,9 +1477,6 @@ def test_occluders_ray_scene_from_arrays_is_the_one_trimesh_would_build(paper_ha
     reference = RayCaster(trimesh.Trimesh(occluders.vertices.copy(), occluders.faces.copy(), process=False))
     np.testing.assert_array_equal(fast.face_normals, reference.face_normals)
     np.testing.assert_array_equal(fast.face_corners, reference.face_corners)
-    scenes = fast._first.__self__, reference._first.__self__  # the embree scenes' float32 framing
-    assert scenes[0].scale == scenes[1].scale
-    np.testing.assert_array_equal(scenes[0].origin, scenes[1].origin)
     rng = np.random.default_rng(3)
     origins = occluders.centroid + rng.normal(scale=0.1, size=(300, 3))
     directions = occluders.centroid - origins + rng.normal(scale=0.02, size=(300, 3))
@@ -1482,6 +1485,75 @@ def test_occluders_ray_scene_from_arrays_is_the_one_trimesh_would_build(paper_ha
     assert (tri >= 0).sum() > 100
     for got, expected in zip((tri, distance), reference.first_distances(origins, directions), strict=True):
         np.testing.assert_array_equal(got, expected)
+    scenes = fast._first.__self__, reference._first.__self__  # the embree scenes' float32 framing
+    assert scenes[0].scale == scenes[1].scale
+    np.testing.assert_array_equal(scenes[0].origin, scenes[1].origin)
+
+
+def test_occluders_caster_skips_only_rays_clear_of_the_links(paper_hand):
+    """The occluders' caster builds its scene at the first ray that comes near the links' capsules
+    (up to ``within``, a nearer hit known): every ray the capsule test calls clear hits the plain
+    caster's scene (on the same mesh) only beyond ``within``, if at all; until the scene is built,
+    such rays are misses; the hits are the plain caster's, bit for bit, and so are the first hits
+    among it and an object, the object's hits being the ``within`` of the hand's."""
+    from graspopt.vision import hand_occluders
+    from graspopt.vision.rays import first_distances_among, ray_caster
+
+    def casters(twist):
+        occluders = hand_occluders(paper_hand, finger1_aside(paper_hand, twist))
+        return occluders, ray_caster(occluders), RayCaster(occluders, _from_arrays=True)
+
+    occluders, culled, plain = casters(-0.5)
+    rng = np.random.default_rng(4)
+    # Rays at the links' vertices (through a link or grazing past it) and at random points near them,
+    # with a nearer hit known on half of them (half to one and a half times their hit's distance)
+    # and a random one on the others.
+    aims = np.concatenate(
+        [
+            occluders.vertices[rng.choice(len(occluders.vertices), 300)],
+            occluders.centroid + rng.normal(scale=0.04, size=(300, 3)),
+        ]
+    )
+    origins = aims + rng.normal(scale=0.1, size=aims.shape)
+    directions = aims - origins + rng.normal(scale=1e-3, size=aims.shape)
+    directions /= np.linalg.norm(directions, axis=1, keepdims=True)
+    want_tri, want = plain.first_distances(origins, directions)
+    hit = want_tri >= 0
+    assert 200 < hit.sum() < 500
+    within = np.where(rng.random(len(aims)) < 0.5, want * rng.uniform(0.5, 1.5, len(aims)), np.inf)
+    within[np.isinf(within)] = rng.uniform(0.0, 0.3, np.isinf(within).sum())
+    near = culled._capsules.near(origins, directions, within)
+    assert culled._capsules.near(origins, directions)[hit].all()
+    assert (hit & ~near).sum() > 50 and (want[~near] >= within[~near]).all()
+    rays = zip(origins[:, None], directions[:, None], within, strict=True)
+    np.testing.assert_array_equal([culled._capsules.any_near(*ray) for ray in rays], near)  # in Python floats
+    # Clear rays (up and away from the hand; at the links but stopped short of them): no scene.
+    up = rng.normal(size=(50, 3)) * [0.1, 0.1, 0.0] + [0.0, 0.0, 1.0]
+    up /= np.linalg.norm(up, axis=1, keepdims=True)
+    short = hit & ~near
+    for rays in (
+        (np.tile(occluders.centroid + np.array([0.0, 0.0, 0.5]), (50, 1)), up, None),
+        (origins[short], directions[short], within[short]),
+    ):
+        tri, distance = culled.first_distances(*rays[:2], within=rays[2])
+        assert (tri == -1).all() and np.isinf(distance).all() and culled._first is None
+    for got, expected in zip(culled.first_distances(origins, directions), (want_tri, want), strict=True):
+        np.testing.assert_array_equal(got, expected)
+    assert culled._first is not None
+    # An object across some of the rays, before the hand on some: the rays it stops short of the
+    # links first (no scene yet), then all of them.
+    ball = trimesh.creation.icosphere(subdivisions=3, radius=0.03)
+    ball.apply_translation(occluders.centroid + np.array([0.0, 0.0, 0.05]))
+    _, culled, plain = casters(-0.6)
+    first = ray_caster(ball).first_distances(origins, directions)[1]
+    stopped = np.isfinite(first) & ~culled._capsules.near(origins, directions, first)
+    assert stopped.sum() > 10
+    for rays in ((origins[stopped], directions[stopped]), (origins, directions)):
+        among = first_distances_among((ray_caster(ball), culled), *rays)
+        reference = first_distances_among((ray_caster(ball), plain), *rays)
+        for got, expected in zip(among, reference, strict=True):
+            np.testing.assert_array_equal(got, expected)
+    assert culled._first is not None and 0 < (among[1] == 0).sum() and 0 < (among[1] == 1).sum()
 
 
 def test_aimings_reuse_what_the_grasping_fingers_do_not_change(paper_hand, monkeypatch):
