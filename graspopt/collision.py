@@ -12,6 +12,7 @@ The planner and the benchmark's test set both judge a hand configuration with th
 
 from __future__ import annotations
 
+import collections
 import weakref
 
 import numpy as np
@@ -243,12 +244,11 @@ def sensing_clashes(hand, q, sensor: str, other_sensors: bool = True) -> list[st
 
     A sensing finger rides its ring around the palm and bends over the grasp, among the grasping
     fingers and the other sensing finger; where it aims or parks, none of its links may be inside
-    theirs (coal, each pair whose bounding spheres meet). The other fingers' placed geometries are
-    kept for the last few postures of theirs: the aiming and the parking move one sensing finger
-    about a fixed grasp.
+    theirs (coal, each pair whose bounding spheres meet). Each finger's placed geometries are kept
+    for the last few postures of its own joints (:class:`_FingerGeometries`): the aiming and the
+    parking move one sensing finger about a fixed grasp, and come back to the same postures.
     """
     import coal
-    import pinocchio as pin
 
     clearance = _CLEARANCES.get(hand)
     if clearance is None:
@@ -261,29 +261,24 @@ def sensing_clashes(hand, q, sensor: str, other_sensors: bool = True) -> list[st
     if not len(side.own_pair):
         return []
     q = np.asarray(q, dtype=float)
-    geoms, (kinematics, data) = clearance.geometries, thread_data(hand)
-    pin.updateGeometryPlacements(hand.model, kinematics, hand.collision_model, data, q)
-    own = clearance.posed(data, side.own)
-    key = q[side.other_q].tobytes()
-    other = side.posed_others.get(key)
-    if other is None:
-        other = clearance.posed(data, side.other)
-        if len(side.posed_others) >= _POSED_OTHERS:
-            side.posed_others.pop(next(iter(side.posed_others)), None)  # another thread may have dropped it
-        side.posed_others[key] = other
+    placed = []  # this thread's geometry data once placed at q (only when a finger's posture is new)
+    own = side.own.posed(hand, q, placed)
+    others = [fingers.posed(hand, q, placed) for fingers in side.others]
+    other_centres = others[0].centres if len(others) == 1 else np.concatenate([o.centres for o in others])
     # Bounding spheres of the pairs' geometries, then coal on the pairs whose spheres meet.
-    gap = own.centres[side.own_pair] - other.centres[side.other_pair]
-    near = np.sqrt((gap * gap).sum(axis=1)) <= side.radius_sums
+    gap = own.centres[side.own_pair] - other_centres[side.other_pair]
+    near = np.sqrt(np.add.reduce(gap * gap, axis=1)) <= side.radius_sums
     hits = []
-    request = coal.CollisionRequest()
-    for k in np.flatnonzero(near).tolist():
-        a, b = side.pairs[k]
-        own_geometry, other_geometry = geoms[side.own_list[a]], geoms[side.other_list[b]]
+    request, geoms = coal.CollisionRequest(), clearance.geometries
+    for k in near.nonzero()[0].tolist():
+        a, (group, b) = side.pairs[k]
+        own_geometry = geoms[side.own.indices[a]]
+        other_geometry = geoms[side.others[group].indices[b]]
         if coal.collide(
             own_geometry.geometry,
             own.transform(a),
             other_geometry.geometry,
-            other.transform(b),
+            others[group].transform(b),
             request,
             coal.CollisionResult(),
         ):
@@ -324,56 +319,98 @@ class _Posed:
         return self._transforms[k]
 
 
-# Postures of the other fingers whose placed geometries are kept per sensing finger and option.
-_POSED_OTHERS = 32
+# Postures of a finger's joints whose placed geometries are kept, per finger.
+_POSTURES_KEPT = 32
+
+
+class _FingerGeometries:
+    """The geometries one finger carries: their indices ``(g,)`` into the collision model, the
+    q-indices that move them, and their placements (:class:`_Posed`) per posture of those joints
+    (which fix them, bit for bit, whatever the other joints do)."""
+
+    def __init__(self, hand, indices, centres):
+        self.indices = sorted(indices)
+        self.local_centres = centres[self.indices]
+        q_indices = moving_q(hand, self.indices) if self.indices else np.zeros(0, dtype=int)
+        # A run of consecutive q-indices (a finger's joints) as a slice: a view, not a gather.
+        contiguous = len(q_indices) and np.array_equal(q_indices, np.arange(q_indices[0], q_indices[-1] + 1))
+        self.q_indices = slice(int(q_indices[0]), int(q_indices[-1]) + 1) if contiguous else q_indices
+        self.postures: collections.OrderedDict = collections.OrderedDict()
+
+    def posed(self, hand, q, placed: list) -> _Posed:
+        """The geometries placed at ``q`` (nq,): kept, or placed with this thread's Pinocchio data
+        (``placed`` holds it once :func:`pinocchio.updateGeometryPlacements` has run at ``q``)."""
+        key = q[self.q_indices].tobytes()
+        posed = self.postures.get(key)
+        if posed is None:
+            if not placed:
+                import pinocchio as pin
+
+                kinematics, data = thread_data(hand)
+                pin.updateGeometryPlacements(hand.model, kinematics, hand.collision_model, data, q)
+                placed.append(data)
+            placements = np.array([placed[0].oMg[i].homogeneous for i in self.indices])
+            posed = _Posed(placements, self.local_centres)
+            if len(self.postures) >= _POSTURES_KEPT:
+                try:
+                    self.postures.popitem(last=False)
+                except KeyError:  # another thread emptied it
+                    pass
+            self.postures[key] = posed
+        return posed
 
 
 class _ClearanceSide:
     """One sensing finger against the others (with or without the other sensing fingers): its own
-    and the others' geometry indices ``(g,)``, each pair's positions in the two ``(p,)`` and the sum
-    of their bounding radii ``(p,)``, the q-indices that move the others' geometries, and the
-    others' placements (:class:`_Posed`) per posture of those joints."""
+    geometries and the others' (:class:`_FingerGeometries`), each pair's positions ``(p,)`` in its own
+    and in the others' concatenated, the sum of their bounding radii ``(p,)``, and the pairs as Python
+    ints ``(own position, (other finger, position in it))`` for the per-pair loop."""
 
-    def __init__(self, hand, pairs, radii):
-        self.own, own_pair = np.unique(pairs[:, 0], return_inverse=True)
-        self.other, other_pair = np.unique(pairs[:, 1], return_inverse=True)
-        self.own_pair, self.other_pair = own_pair.reshape(-1), other_pair.reshape(-1)
-        self.radius_sums = radii[pairs[:, 0]] + radii[pairs[:, 1]]
-        self.other_q = moving_q(hand, self.other) if len(pairs) else np.zeros(0, dtype=int)
-        self.posed_others: dict = {}
-        # The same as Python ints, for the per-pair loop.
-        self.pairs = list(zip(self.own_pair.tolist(), self.other_pair.tolist(), strict=True))
-        self.own_list, self.other_list = self.own.tolist(), self.other.tolist()
+    def __init__(self, own, others, radii):
+        self.own, self.others = own, others
+        # The pairs in the model's order: own geometry, then the other geometry, ascending.
+        where = {}
+        for group, fingers in enumerate(others):
+            for b, j in enumerate(fingers.indices):
+                where.setdefault(j, (group, b))
+        offsets = np.cumsum([0] + [len(f.indices) for f in others]).tolist()
+        pairs = [(a, where[j]) for a in range(len(own.indices)) for j in sorted(where)]
+        self.pairs = pairs
+        self.own_pair = np.array([a for a, _ in pairs], dtype=int)
+        self.other_pair = np.array([offsets[g] + b for _, (g, b) in pairs], dtype=int)
+        own_radii = radii[own.indices] if own.indices else np.zeros(0)
+        other_radii = np.concatenate([radii[f.indices] for f in others]) if others else np.zeros(0)
+        self.radius_sums = own_radii[self.own_pair] + other_radii[self.other_pair]
 
 
 class _Clearance:
-    """Per hand: each sensing finger's (own geometry, other finger's geometry) pairs, with and
-    without the other sensing fingers (:class:`_ClearanceSide`), and every geometry's bounding
-    sphere (centre in its own frame, radius). Placed with this thread's
+    """Per hand: each finger's geometries (:class:`_FingerGeometries`), every geometry's bounding
+    sphere (centre in its own frame, radius), and each sensing finger against the others, with and
+    without the other sensing fingers (:class:`_ClearanceSide`). Placed with this thread's
     :func:`graspopt.hand.thread_data`."""
 
     def __init__(self, hand):
         geoms = [] if hand.collision_model is None else list(hand.collision_model.geometryObjects)
         self.geometries = geoms
-        self.centres, self.radii = np.zeros((len(geoms), 3)), np.zeros(len(geoms))
+        centres, radii = np.zeros((len(geoms), 3)), np.zeros(len(geoms))
         for k, g in enumerate(geoms):
             g.geometry.computeLocalAABB()
-            self.centres[k] = g.geometry.aabb_center
-            self.radii[k] = g.geometry.aabb_radius
-        owners = {name: carried_geometries(hand, geoms, spec) for name, spec in hand.fingers.items()}
-        owners |= {name: carried_geometries(hand, geoms, spec) for name, spec in hand.sensors.items()}
+            centres[k] = g.geometry.aabb_center
+            radii[k] = g.geometry.aabb_radius
+        fingers = {**hand.fingers, **hand.sensors}
+        self.fingers = {
+            name: _FingerGeometries(hand, carried_geometries(hand, geoms, spec), centres)
+            for name, spec in fingers.items()
+        }
         self.sides = {}
         for name in hand.sensors:
             for sensors in (True, False):
-                others = [g for o, g in owners.items() if o != name and (sensors or o in hand.fingers)]
-                pairs = [(i, j) for i in sorted(owners[name]) for j in sorted(set().union(*others))]
-                pairs = np.array(pairs, dtype=int).reshape(-1, 2)
-                self.sides[name, sensors] = _ClearanceSide(hand, pairs, self.radii)
-
-    def posed(self, data, indices) -> _Posed:
-        """Geometries ``indices`` ``(g,)`` as placed by ``data`` (Pinocchio geometry data)."""
-        placements = np.array([data.oMg[int(i)].homogeneous for i in indices])
-        return _Posed(placements, self.centres[indices])
+                others = [
+                    f
+                    for other, f in self.fingers.items()
+                    if other != name and f.indices and (sensors or other in hand.fingers)
+                ]
+                self.sides[name, sensors] = _ClearanceSide(self.fingers[name], others, radii)
 
 
 _CLEARANCES: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()

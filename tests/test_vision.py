@@ -1682,41 +1682,52 @@ def test_vision_surface_asks_reach_only_where_kept_and_keeps_what_the_full_tiers
 # ------------------------------------------------- the sensing fingers clear of the other fingers
 
 
-def test_sensing_clashes_agree_with_coal_distances(paper_hand):
-    """graspopt.collision.sensing_clashes against coal's distance between every pair of a sensing
-    finger's geometry and another finger's, at random configurations (an independent computation:
-    no broad phase); and a known clash, the laser's mast inside finger 3 bent out over the ring."""
+def _coal_clashes(hand, q, sensor, other_sensors=True):
+    """The clashes of sensing finger ``sensor`` at ``q`` from coal's distance between every pair of its
+    geometries and another finger's (no broad phase, nothing kept), in the model's order."""
     import coal
     import pinocchio as pin
 
-    from graspopt.collision import carried_geometries, sensing_clashes
+    from graspopt.collision import carried_geometries
 
-    hand = paper_hand
     model = hand.collision_model
     data = model.createData()
     geoms = list(model.geometryObjects)
     owned = {n: carried_geometries(hand, geoms, s) for n, s in {**hand.fingers, **hand.sensors}.items()}
+    pin.updateGeometryPlacements(hand.model, hand.model.createData(), model, data, q)
+    others = set().union(
+        *(g for n, g in owned.items() if n != sensor and (other_sensors or n in hand.fingers))
+    )
+    expected = []
+    for i in sorted(owned[sensor]):
+        for j in sorted(others):
+            Mi, Mj = data.oMg[i], data.oMg[j]
+            d = coal.distance(
+                geoms[i].geometry,
+                coal.Transform3s(Mi.rotation, Mi.translation),
+                geoms[j].geometry,
+                coal.Transform3s(Mj.rotation, Mj.translation),
+                coal.DistanceRequest(),
+                coal.DistanceResult(),
+            )
+            if d <= 0:
+                expected.append(f"{geoms[i].name}/{geoms[j].name}")
+    return expected
+
+
+def test_sensing_clashes_agree_with_coal_distances(paper_hand):
+    """graspopt.collision.sensing_clashes against coal's distance between every pair of a sensing
+    finger's geometry and another finger's, at random configurations (an independent computation:
+    no broad phase); and a known clash, the laser's mast inside finger 3 bent out over the ring."""
+    from graspopt.collision import sensing_clashes
+
+    hand = paper_hand
     rng = np.random.default_rng(0)
     clashing = 0
     for _ in range(60):
         q = rng.uniform(hand.lower, hand.upper)
-        pin.updateGeometryPlacements(hand.model, hand.model.createData(), model, data, q)
         for sensor in hand.sensors:
-            expected = []
-            others = set().union(*(g for n, g in owned.items() if n != sensor))
-            for i in sorted(owned[sensor]):
-                for j in sorted(others):
-                    Mi, Mj = data.oMg[i], data.oMg[j]
-                    d = coal.distance(
-                        geoms[i].geometry,
-                        coal.Transform3s(Mi.rotation, Mi.translation),
-                        geoms[j].geometry,
-                        coal.Transform3s(Mj.rotation, Mj.translation),
-                        coal.DistanceRequest(),
-                        coal.DistanceResult(),
-                    )
-                    if d <= 0:
-                        expected.append(f"{geoms[i].name}/{geoms[j].name}")
+            expected = _coal_clashes(hand, q, sensor)
             assert sensing_clashes(hand, q, sensor) == expected
             clashing += bool(expected)
     assert clashing >= 5  # the random configurations do meet clashes
@@ -1729,6 +1740,35 @@ def test_sensing_clashes_agree_with_coal_distances(paper_hand):
     assert sensing_clashes(hand, q, "laser", other_sensors=False) == []
     with pytest.raises(GraspError, match="unknown sensing finger 'nose'"):
         sensing_clashes(hand, q, "nose")
+
+
+def test_sensing_clashes_from_kept_finger_postures(paper_hand):
+    """The fingers' geometries placed once per posture of their own joints and kept: one finger moved
+    at a time, back and forth among a few postures (the others' kept placements reused), the clashes
+    are coal's at each configuration, for both sensing fingers with and without the other."""
+    from graspopt.collision import sensing_clashes
+
+    hand = paper_hand
+    rng = np.random.default_rng(3)
+    fingers = [*hand.fingers, *hand.sensors]
+    q = hand.neutral()
+    postures = {
+        f: [q[hand.finger_dofs(f)], *rng.uniform(hand.lower, hand.upper, (2, len(q)))[:, hand.finger_dofs(f)]]
+        for f in fingers
+    }
+    # The laser's mast inside finger 3 (the known clash of the test above) among them.
+    postures["laser"][1][:2] = 1.23, q[hand.finger_dofs("laser")[1]]
+    postures["finger3"][1][:2] = 0.2, -0.52
+    clashing = clear = 0
+    for _ in range(60):
+        finger = fingers[rng.integers(len(fingers))]
+        q[hand.finger_dofs(finger)] = postures[finger][rng.integers(3)]
+        for sensor in hand.sensors:
+            for other_sensors in (True, False):
+                expected = _coal_clashes(hand, q, sensor, other_sensors)
+                assert sensing_clashes(hand, q, sensor, other_sensors) == expected
+                clashing, clear = clashing + bool(expected), clear + (not expected)
+    assert clashing >= 5 and clear >= 5
 
 
 def test_ring_carriages_pass_the_grasping_fingers_bases(paper_hand):
