@@ -40,15 +40,19 @@ def as_pose(pose, field: str = "pose") -> np.ndarray:
     return T
 
 
+_EYE3 = np.eye(3)
+_EYE3.setflags(write=False)
+
+
 def twisted_pose(T, twist) -> np.ndarray:
     """``T`` (4, 4) moved by the world-frame twist ``(v, omega)`` (6,) about its own origin: rotated by
     ``exp([omega]x)`` (Rodrigues) and translated by ``v`` (a sensor pose's calibration error)."""
     w = np.asarray(twist[3:], dtype=float)
     angle = math.sqrt(w @ w)
-    R = np.eye(3)
+    R = _EYE3
     if angle > 0:  # Rodrigues
-        k = w / angle
-        K = np.array([[0.0, -k[2], k[1]], [k[2], 0.0, -k[0]], [-k[1], k[0], 0.0]])
+        kx, ky, kz = (w / angle).tolist()
+        K = np.array([[0.0, -kz, ky], [kz, 0.0, -kx], [-ky, kx, 0.0]])
         R = R + math.sin(angle) * K + (1.0 - math.cos(angle)) * K @ K
     out = T.copy()
     out[:3, :3] = R @ T[:3, :3]
@@ -136,7 +140,12 @@ class Camera:
         p = np.atleast_2d(np.asarray(points_cam, dtype=float))
         z = p[:, 2]
         if (z > 0).all():  # the usual case, without the masking
-            return np.column_stack([self.fx * p[:, 0] / z + self.cx, self.fy * p[:, 1] / z + self.cy]), z
+            pixels = np.empty((len(p), 2))  # (f_x x / z + c_x, f_y y / z + c_y), in place
+            for j, f, c in ((0, self.fx, self.cx), (1, self.fy, self.cy)):
+                np.multiply(f, p[:, j], out=pixels[:, j])
+                pixels[:, j] /= z
+                pixels[:, j] += c
+            return pixels, z
         with np.errstate(divide="ignore", invalid="ignore"):
             u = np.where(z > 0, self.fx * p[:, 0] / z + self.cx, np.nan)
             v = np.where(z > 0, self.fy * p[:, 1] / z + self.cy, np.nan)
@@ -158,9 +167,12 @@ class Camera:
             unit); with it, the points at that depth.
         """
         px = np.atleast_2d(np.asarray(pixels, dtype=float))
-        rays = np.column_stack(
-            [(px[:, 0] - self.cx) / self.fx, (px[:, 1] - self.cy) / self.fy, np.ones(len(px))]
-        )
+        rays = np.empty((len(px), 3))  # ((u - c_x) / f_x, (v - c_y) / f_y, 1), in place
+        np.subtract(px[:, 0], self.cx, out=rays[:, 0])
+        np.subtract(px[:, 1], self.cy, out=rays[:, 1])
+        rays[:, 0] /= self.fx
+        rays[:, 1] /= self.fy
+        rays[:, 2] = 1.0
         if depth is None:
             return rays
         return rays * np.asarray(depth, dtype=float).reshape(-1, 1)

@@ -67,6 +67,9 @@ REASONS = (
     "uncertain",
 )
 
+_EYE3 = np.eye(3)
+_EYE3.setflags(write=False)
+
 # The error models when none is given (immutable, so made once): measure_cross's and measure_with_hand's.
 _EXACT = SensorErrors.exact()
 _DEFAULT_ERRORS = SensorErrors()
@@ -135,7 +138,7 @@ def _invalid(reason: str, stripes=None, **known) -> CrossMeasurement:
 
 def _row_norms(x) -> np.ndarray:
     """Euclidean norm of each row of ``x`` (k, 3), as ``np.linalg.norm(x, axis=1)`` computes it."""
-    return np.sqrt((x * x).sum(axis=1))
+    return np.sqrt(np.add.reduce(x * x, axis=1))  # the sums of x.sum(axis=1), without its wrapper
 
 
 def _rng(rng) -> np.random.Generator:
@@ -226,12 +229,14 @@ def _stripe_fit(u, w, sens, sigma, window, abs_tol, min_points, grazing):
             f"normal (limit {math.degrees(grazing):.1f} deg)"
         )
     cp, sp = math.cos(phi), math.sin(phi)
-    xi = cp * u + sp * (w - c[0])
+    w = w - c[0]
+    xi = cp * u + sp * w
     near = np.abs(xi) <= window
-    if why := too_few(xi[near]):
+    xi = xi[near]
+    if why := too_few(xi):
         return why
     used = np.flatnonzero(near)
-    xi, eta, sens, sigma = xi[near], (cp * (w - c[0]) - sp * u)[near], sens[near], sigma[near]
+    eta, sens, sigma = cp * w[near] - sp * u[near], sens[near], sigma[near]
     e, res, inv_diag = _quadratic_fit(xi, eta, window)
     rms = math.sqrt(res @ res / len(res))
     # Predicted residual std of each point: the pixel noise mapped through the triangulation onto
@@ -268,15 +273,14 @@ def _stripe_fit(u, w, sens, sigma, window, abs_tol, min_points, grazing):
     )
 
 
-def _cast(casters, origins, directions):
-    """:func:`first_hits_among`, with the hit face's outward normal (NaN where nothing is hit) in
-    place of its index."""
-    points, distance, source, faces = first_hits_among(casters, origins, directions)
-    normals = np.full(origins.shape, np.nan)
+def _hit_normals(casters, source, faces):
+    """The outward normals ``(k, 3)`` of hit faces ``faces (k,)`` of casters ``source (k,)`` (NaN where
+    nothing is hit, ``source`` -1), as :func:`first_hits_among` reports the hits."""
+    normals = np.full((len(faces), 3), np.nan)
     for k, caster in enumerate(casters):
         on = source == k
         normals[on] = caster.face_normals[faces[on]]
-    return points, distance, source, normals
+    return normals
 
 
 def _estimate(rays, sigma, which, k_centre, T_L, T_C, camera, gates):
@@ -334,9 +338,8 @@ def _estimate(rays, sigma, which, k_centre, T_L, T_C, camera, gates):
             head, detail = fit.split(": ", 1)
             return f"{head}: stripe {'xy'[k]}: {detail}"
         fits.append(fit)
-    var = np.array([fits[0].var_range, fits[1].var_range])
-    total = var + np.array([fits[0].surface_var_range, fits[1].surface_var_range])
-    weights = 1.0 / total if np.all(total > 0) else np.full(2, 0.5)
+    total = np.array([f.var_range + f.surface_var_range for f in fits])
+    weights = 1.0 / total if total[0] > 0 and total[1] > 0 else np.full(2, 0.5)
     range_est = float(weights @ [fits[0].range, fits[1].range] / weights.sum())
     m = np.array([-fits[0].slope, -fits[1].slope, 1.0])
     # Each fit's points, as indices into ``pixels``.
@@ -351,7 +354,7 @@ def _noise_covariances(fits, weights, m_local, R_L) -> dict:
     length = math.sqrt(m_local @ m_local)
     n_local = m_local / length
     # d n / d(a1, b1) = -(I - n n^T) [e_x, e_y] / |m|, in the laser frame.
-    J = R_L @ (-(np.eye(3) - np.outer(n_local, n_local))[:, :2] / length)
+    J = R_L @ (-(_EYE3 - n_local[:, None] * n_local)[:, :2] / length)  # np.outer's products
     out = {}
     for term, var_r, var_s in (
         ("stripe", [f.var_range for f in fits], [f.var_slope for f in fits]),
@@ -587,18 +590,26 @@ def _stripe_pixels(caster, blockers, T_L, T_C, camera, errors, window, fan_deg, 
     t -= half_tan
     t[-1] = half_tan
     t = t[:, None]
-    dirs = np.concatenate([ez + t * ex, ez + t * ey])
+    dirs = np.empty((2 * n_rays, 3))  # stripe x's fan, then stripe y's: ez + t ex, ez + t ey
+    np.multiply(t, ex, out=dirs[:n_rays])
+    np.multiply(t, ey, out=dirs[n_rays:])
+    dirs += ez
     dirs /= _row_norms(dirs)[:, None]
-    lit, _, _, lit_normals = _cast(scene, np.broadcast_to(o, dirs.shape).copy(), dirs)
+    origins = np.empty_like(dirs)
+    origins[:] = o
+    lit, _, source, faces = first_hits_among(scene, origins, dirs)
     if not np.isfinite(lit[centre, 0]):
         return "missed: the crossing ray found no surface"
-    stripe = np.repeat([0, 1], n_rays)
+    stripe = np.zeros(2 * n_rays, dtype=int)
+    stripe[n_rays:] = 1
     from_laser = lit - o
-    lateral = np.where(stripe == 0, from_laser @ ex, from_laser @ ey)  # NaN where a ray missed
+    lateral = from_laser @ ey  # NaN where a ray missed
+    lateral[:n_rays] = (from_laser @ ex)[:n_rays]
     cand = np.flatnonzero(np.abs(lateral) <= 1.25 * window)  # only the neighbourhood matters
     cand = cand[cand != n_rays + centre]  # the axis ray once, in stripe x
     # Lambertian return of each lit point; too dim a point is not detected.
-    contrast = errors.albedo * np.abs(np.einsum("ij,ij->i", dirs[cand], lit_normals[cand]))
+    normals = _hit_normals(scene, source[cand], faces[cand])
+    contrast = errors.albedo * np.abs(np.einsum("ij,ij->i", dirs[cand], normals))
     if errors.min_contrast > 0:
         if contrast[cand == centre][0] < errors.min_contrast:
             return (
@@ -664,8 +675,9 @@ def _pose_jacobians(caster, rays, which, T_L, T_C, fits, weights, selections):
     # The unmoved poses, then the laser's 6 twists (camera unmoved), then the camera's 6: the twists'
     # rotations are fixed, so each moved pose is one product (as :func:`twisted_pose` forms it).
     n = 1 + 2 * len(_TWISTS)
-    R_L, o = np.broadcast_to(T_L[:3, :3], (n, 3, 3)).copy(), np.broadcast_to(T_L[:3, 3], (n, 3)).copy()
-    R_C, c = np.broadcast_to(T_C[:3, :3], (n, 3, 3)).copy(), np.broadcast_to(T_C[:3, 3], (n, 3)).copy()
+    R_L, o, R_C, c = np.empty((n, 3, 3)), np.empty((n, 3)), np.empty((n, 3, 3)), np.empty((n, 3))
+    R_L[0], R_L[7:], o[:] = T_L[:3, :3], T_L[:3, :3], T_L[:3, 3]
+    R_C[:7], c[:] = T_C[:3, :3], T_C[:3, 3]
     R_L[1:7], R_C[7:] = _TWIST_ROTATIONS @ T_L[:3, :3], _TWIST_ROTATIONS @ T_C[:3, :3]
     o[1:7] += _TWISTS[:, :3]
     c[7:] += _TWISTS[:, :3]
@@ -676,12 +688,14 @@ def _pose_jacobians(caster, rays, which, T_L, T_C, fits, weights, selections):
     local = (pts - o[:, None]) @ R_L  # (n, k, 3)
     # Each stripe's refit in its pass-2 frame; the two stripes' (n, 3, 3) systems solved in one call
     # and the crossing found for both at once, stripe-major (2, n) (element by element as one by one).
-    angles = [fits[k].frame[1] for k in (0, 1)]
-    c0, phi = np.array([[fits[k].frame[0]] for k in (0, 1)]), np.array([[a] for a in angles])  # (2, 1)
-    cp, sp = np.array([[math.cos(a)] for a in angles]), np.array([[math.sin(a)] for a in angles])
+    (c0_x, phi_x), (c0_y, phi_y) = fits[0].frame, fits[1].frame
+    c0, phi = np.array([[c0_x], [c0_y]]), np.array([[phi_x], [phi_y]])  # (2, 1)
+    cp = np.array([[math.cos(phi_x)], [math.cos(phi_y)]])
+    sp = np.array([[math.sin(phi_x)], [math.sin(phi_y)]])
     systems, rhs = [], []
     for k in (0, 1):
-        u, w = local[:, selections[k], k], local[:, selections[k], 2] - c0[k, 0]
+        chosen = local[:, selections[k]]  # (n, m, 3)
+        u, w = chosen[..., k], chosen[..., 2] - c0[k, 0]
         xi, eta = cp[k, 0] * u + sp[k, 0] * w, cp[k, 0] * w - sp[k, 0] * u
         A = np.empty((*xi.shape, 3))  # (n, m, 3): 1, xi, xi^2
         A[..., 0], A[..., 1], A[..., 2] = 1.0, xi, xi * xi
@@ -695,14 +709,19 @@ def _pose_jacobians(caster, rays, which, T_L, T_C, fits, weights, selections):
     ranges, slopes = np.empty((n, 2)), np.empty((n, 2))
     ranges[:] = (c0 + sp * xi0 + cp * eta0).T
     slopes[:] = np.tan(phi + np.arctan(e1 + 2.0 * e2 * xi0)).T
-    m = np.column_stack([-slopes, np.ones(n)])
+    m = np.empty((n, 3))
+    m[:, :2], m[:, 2] = -slopes, 1.0
     normals = np.einsum("bij,bj->bi", R_L, m / _row_norms(m)[:, None])
     # The beam moves with the laser's twists only: 7 rays (the camera's rows share the first).
     _, beam_range = caster.first_distances(o[:7], R_L[:7, :, 2])
-    true_range = np.concatenate([beam_range, np.repeat(beam_range[:1], 6)])
-    error = np.column_stack([ranges @ weights - true_range, normals, ranges[:, 0] - ranges[:, 1]])  # (n, 5)
+    error = np.empty((n, 5))  # (n, 5): the range's error, the normal, the stripes' range difference
+    error[:7, 0], error[7:, 0] = beam_range, beam_range[0]
+    error[:, 0] = ranges @ weights - error[:, 0]
+    error[:, 1:4], error[:, 4] = normals, ranges[:, 0] - ranges[:, 1]
     J = ((error[1:] - error[0]) / _TWIST_STEPS[:, None]).T  # (5, 12)
-    J[:, ~np.isfinite(J).all(axis=0)] = 0.0  # a moved beam that misses the object: no information
+    finite = np.isfinite(J).all(axis=0)
+    if not finite.all():  # a moved beam that misses the object: no information
+        J[:, ~finite] = 0.0
     return J[:, :6], J[:, 6:]
 
 
