@@ -258,32 +258,31 @@ def sensing_clashes(hand, q, sensor: str, other_sensors: bool = True) -> list[st
         from .errors import GraspError
 
         raise GraspError(f"unknown sensing finger {sensor!r}; valid: {sorted(hand.sensors)}")
-    if not len(side.own_pair):
+    if not side.pairs:
         return []
     q = np.asarray(q, dtype=float)
     placed = []  # this thread's geometry data once placed at q (only when a finger's posture is new)
     own = side.own.posed(hand, q, placed)
     others = [fingers.posed(hand, q, placed) for fingers in side.others]
     other_centres = others[0].centres if len(others) == 1 else np.concatenate([o.centres for o in others])
-    # Bounding spheres of the pairs' geometries, then coal on the pairs whose spheres meet.
-    gap = own.centres[side.own_pair] - other_centres[side.other_pair]
+    # Bounding spheres of every (own, other) pair, then coal on the pairs whose spheres meet.
+    gap = (own.centres[:, None, :] - other_centres[None, :, :]).reshape(-1, 3)
     near = np.sqrt(np.add.reduce(gap * gap, axis=1)) <= side.radius_sums
     hits = []
-    request, geoms = coal.CollisionRequest(), clearance.geometries
+    request = coal.CollisionRequest()
     for k in near.nonzero()[0].tolist():
-        a, (group, b) = side.pairs[k]
-        own_geometry = geoms[side.own.indices[a]]
-        other_geometry = geoms[side.others[group].indices[b]]
+        a, group, b, own_geometry, other_geometry, name, rank = side.pairs[k]
         if coal.collide(
-            own_geometry.geometry,
+            own_geometry,
             own.transform(a),
-            other_geometry.geometry,
+            other_geometry,
             others[group].transform(b),
             request,
             coal.CollisionResult(),
         ):
-            hits.append(f"{own_geometry.name}/{other_geometry.name}")
-    return hits
+            hits.append((rank, name))
+    hits.sort()  # the model's order (the others' geometries are concatenated finger by finger)
+    return [name for _, name in hits]
 
 
 def moving_q(hand, geometries) -> np.ndarray:
@@ -362,25 +361,28 @@ class _FingerGeometries:
 
 class _ClearanceSide:
     """One sensing finger against the others (with or without the other sensing fingers): its own
-    geometries and the others' (:class:`_FingerGeometries`), each pair's positions ``(p,)`` in its own
-    and in the others' concatenated, the sum of their bounding radii ``(p,)``, and the pairs as Python
-    ints ``(own position, (other finger, position in it))`` for the per-pair loop."""
+    geometries and the others' (:class:`_FingerGeometries`, their geometries concatenated), the sums
+    of the bounding radii of every (own, other) pair ``(p,)`` own-major (``-inf`` for a geometry two
+    other fingers carry, paired once), and for the per-pair loop each pair's positions as Python ints
+    ``(own position, other finger, position in it)`` with its two coal geometries, its name and its
+    rank in the model's order."""
 
-    def __init__(self, own, others, radii):
+    def __init__(self, own, others, geometries, radii):
         self.own, self.others = own, others
-        # The pairs in the model's order: own geometry, then the other geometry, ascending.
-        where = {}
-        for group, fingers in enumerate(others):
-            for b, j in enumerate(fingers.indices):
-                where.setdefault(j, (group, b))
-        offsets = np.cumsum([0] + [len(f.indices) for f in others]).tolist()
-        pairs = [(a, where[j]) for a in range(len(own.indices)) for j in sorted(where)]
-        self.pairs = pairs
-        self.own_pair = np.array([a for a, _ in pairs], dtype=int)
-        self.other_pair = np.array([offsets[g] + b for _, (g, b) in pairs], dtype=int)
+        concatenated = [(g, b, j) for g, fingers in enumerate(others) for b, j in enumerate(fingers.indices)]
+        first = {}
+        for g, b, j in concatenated:
+            first.setdefault(j, (g, b))
+        ranks = {j: r for r, j in enumerate(sorted(first))}
         own_radii = radii[own.indices] if own.indices else np.zeros(0)
-        other_radii = np.concatenate([radii[f.indices] for f in others]) if others else np.zeros(0)
-        self.radius_sums = own_radii[self.own_pair] + other_radii[self.other_pair]
+        other_radii = np.array([radii[j] if first[j] == (g, b) else -np.inf for g, b, j in concatenated])
+        self.radius_sums = (own_radii[:, None] + other_radii[None, :]).reshape(-1)
+        self.pairs = []
+        for a, i in enumerate(own.indices):
+            for g, b, j in concatenated:
+                mine, theirs = geometries[i], geometries[j]
+                name = f"{mine.name}/{theirs.name}"
+                self.pairs.append((a, g, b, mine.geometry, theirs.geometry, name, (a, ranks[j])))
 
 
 class _Clearance:
@@ -410,7 +412,8 @@ class _Clearance:
                     for other, f in self.fingers.items()
                     if other != name and f.indices and (sensors or other in hand.fingers)
                 ]
-                self.sides[name, sensors] = _ClearanceSide(self.fingers[name], others, radii)
+                others.sort(key=lambda f: f.indices[0])  # the model's order
+                self.sides[name, sensors] = _ClearanceSide(self.fingers[name], others, geoms, radii)
 
 
 _CLEARANCES: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()

@@ -296,7 +296,9 @@ def _estimate(rays, sigma, which, k_centre, T_L, T_C, camera, gates):
     o, R_L, c, R_C = T_L[:3, 3], T_L[:3, :3], T_C[:3, 3], T_C[:3, :3]
     ex, ey = R_L[:, 0], R_L[:, 1]
     d = rays @ R_C.T
-    n_plane = np.where((which == 0)[:, None], ey, ex)  # stripe x: x-z plane, normal y_L
+    split = int(np.searchsorted(which, 1))  # stripe x's points first, in the x-z plane (normal y_L)
+    n_plane = np.empty(d.shape)
+    n_plane[:split], n_plane[split:] = ey, ex
     nd = np.einsum("ij,ij->i", d, n_plane)
     sin_tri = np.abs(nd) / _row_norms(d)
     if sin_tri[k_centre] < math.sin(min_tri):
@@ -682,7 +684,9 @@ def _pose_jacobians(caster, rays, which, T_L, T_C, fits, weights, selections):
     o[1:7] += _TWISTS[:, :3]
     c[7:] += _TWISTS[:, :3]
     d = rays @ R_C.transpose(0, 2, 1)  # (n, k, 3) world-frame rays
-    n_plane = np.where((which == 0)[None, :, None], R_L[:, None, :, 1], R_L[:, None, :, 0])
+    split = int(np.searchsorted(which, 1))  # stripe x's points first, in the x-z plane (normal y_L)
+    n_plane = np.empty(d.shape)
+    n_plane[:, :split], n_plane[:, split:] = R_L[:, None, :, 1], R_L[:, None, :, 0]
     scale = np.einsum("bki,bi->bk", n_plane, o - c) / np.einsum("bki,bki->bk", d, n_plane)
     pts = c[:, None] + scale[..., None] * d
     local = (pts - o[:, None]) @ R_L  # (n, k, 3)
