@@ -65,6 +65,22 @@ def test_camera_projection_round_trip_and_image_bounds():
         Camera(fx=-1.0)
 
 
+def test_camera_projection_is_its_formula_bit_for_bit():
+    """Camera.project and back_project, computed in place, give the bits of their formulas
+    ``(f_x x / z + c_x, f_y y / z + c_y)`` and ``((u - c_x) / f_x, (v - c_y) / f_y, 1)`` written out."""
+    cam = Camera(width=320, height=240, fx=412.3, fy=398.7, cx=161.1, cy=118.9)
+    rng = np.random.default_rng(5)
+    pts = np.column_stack([rng.uniform(-0.05, 0.05, (500, 2)), rng.uniform(0.01, 0.3, 500)])
+    px, depth = cam.project(pts)
+    x, y, z = pts.T
+    np.testing.assert_array_equal(px, np.column_stack([cam.fx * x / z + cam.cx, cam.fy * y / z + cam.cy]))
+    np.testing.assert_array_equal(depth, z)
+    rays = cam.back_project(px)
+    u, v = px.T
+    expected = np.column_stack([(u - cam.cx) / cam.fx, (v - cam.cy) / cam.fy, np.ones(500)])
+    np.testing.assert_array_equal(rays, expected)
+
+
 def test_look_at_and_rig_poses():
     target = np.array([0.01, 0.02, 0.03])
     laser, cam = rig_poses(target, [1.0, 0.2, -0.1], 0.1, 0.05, roll=0.4)
@@ -1517,6 +1533,8 @@ def test_aimings_reuse_what_the_grasping_fingers_do_not_change(paper_hand, monke
 def test_twisted_pose_is_the_exponential_of_the_twist():
     """The one twist of a sensor pose (calibration and encoder errors, the pose Jacobians, the stripe
     ends) against scipy's rotation vector, and a quarter turn about z with a known answer."""
+    import math
+
     from scipy.spatial.transform import Rotation
 
     from graspopt.vision.camera import twisted_pose
@@ -1530,6 +1548,13 @@ def test_twisted_pose_is_the_exponential_of_the_twist():
             moved[:3, :3], Rotation.from_rotvec(twist[3:]).as_matrix() @ T[:3, :3], atol=1e-14
         )
         np.testing.assert_allclose(moved[:3, 3], T[:3, 3] + twist[:3], atol=1e-15)
+        # Rodrigues' formula written out with NumPy's scalars: the same bits.
+        w = twist[3:]
+        angle = math.sqrt(w @ w)
+        k = w / angle
+        K = np.array([[0.0, -k[2], k[1]], [k[2], 0.0, -k[0]], [-k[1], k[0], 0.0]])
+        R = np.eye(3) + math.sin(angle) * K + (1.0 - math.cos(angle)) * K @ K
+        np.testing.assert_array_equal(moved[:3, :3], R @ T[:3, :3])
     quarter = twisted_pose(np.eye(4), [0, 0, 0, 0, 0, np.pi / 2])
     np.testing.assert_allclose(quarter[:3, :3] @ [1.0, 0, 0], [0, 1.0, 0], atol=1e-15)
     np.testing.assert_array_equal(twisted_pose(T, np.zeros(6)), T)
