@@ -141,6 +141,12 @@ def _row_norms(x) -> np.ndarray:
     return np.sqrt(np.add.reduce(x * x, axis=1))  # the sums of x.sum(axis=1), without its wrapper
 
 
+def _tangent_trace(covariance) -> float:
+    """``np.trace(covariance[1:, 1:])`` of a (4, 4) covariance: the normal's variance, summed as NumPy sums
+    three terms (from 0, in order)."""
+    return 0.0 + float(covariance[1, 1]) + float(covariance[2, 2]) + float(covariance[3, 3])
+
+
 def _rng(rng) -> np.random.Generator:
     return rng if isinstance(rng, np.random.Generator) else np.random.default_rng(rng)
 
@@ -156,8 +162,9 @@ def _quadratic_fit(x, y, window, residuals: bool = True):
     """
     s = x / window
     s2 = s * s
-    n, s1, m2, m3, m4 = float(len(s)), float(s.sum()), float(s @ s), float(s2 @ s), float(s2 @ s2)
-    t0, t1, t2 = float(y.sum()), float(s @ y), float(s2 @ y)
+    # (np.add.reduce: the sums of ndarray.sum, without its wrapper)
+    n, s1, m2, m3, m4 = float(len(s)), float(np.add.reduce(s)), float(s @ s), float(s2 @ s), float(s2 @ s2)
+    t0, t1, t2 = float(np.add.reduce(y)), float(s @ y), float(s2 @ y)
     # Adjugate of the symmetric matrix [[n, s1, m2], [s1, m2, m3], [m2, m3, m4]].
     a00, a01, a02 = m2 * m4 - m3 * m3, m2 * m3 - s1 * m4, s1 * m3 - m2 * m2
     a11, a12, a22 = n * m4 - m2 * m2, s1 * m2 - n * m3, n * m2 - s1 * s1
@@ -211,7 +218,11 @@ def _stripe_fit(u, w, sens, sigma, window, abs_tol, min_points, grazing):
 
     def too_few(x):
         left, right = np.count_nonzero(x < 0), np.count_nonzero(x > 0)
-        if len(x) >= min_points and min(left, right) >= 3 and min(-x.min(), x.max()) >= 0.5 * window:
+        if (
+            len(x) >= min_points
+            and min(left, right) >= 3
+            and min(-np.minimum.reduce(x), np.maximum.reduce(x)) >= 0.5 * window
+        ):
             return ""
         return (
             f"too_few_points: {left} + {right} seen points within {window * 1e3:.1f} mm of the crossing, "
@@ -244,8 +255,9 @@ def _stripe_fit(u, w, sens, sigma, window, abs_tol, min_points, grazing):
     slope = e[1] + 2.0 * e[2] * xi
     g = (cp * sens[:, 1, :] - sp * sens[:, 0, :]) - slope[:, None] * (cp * sens[:, 0, :] + sp * sens[:, 1, :])
     sigma2 = sigma**2 * np.einsum("ij,ij->i", g, g)
-    sigma_rms = math.sqrt(sigma2.sum() / len(sigma2))  # the mean, without np.mean's dispatch
-    if rms > 1.5 * sigma_rms + abs_tol or np.abs(res).max() > 5.0 * math.sqrt(sigma2.max()) + 3 * abs_tol:
+    sigma_rms = math.sqrt(np.add.reduce(sigma2) / len(sigma2))  # the mean, without np.mean's dispatch
+    worst, sigma2_max = np.maximum.reduce(np.abs(res)), np.maximum.reduce(sigma2)
+    if rms > 1.5 * sigma_rms + abs_tol or worst > 5.0 * math.sqrt(sigma2_max) + 3 * abs_tol:
         return f"edge: fit residual {rms * 1e6:.1f} um RMS, the noise explains {sigma_rms * 1e6:.1f} um"
     # The misfit beyond what the noise explains, less three standard deviations of the noise's own
     # mean square (relative std sqrt(2 / n)), so that pure noise leaves none.
@@ -528,7 +540,7 @@ def measure_cross(
         )
     covariance = sum(budget.values())
     range_std = float(np.sqrt(covariance[0, 0]))
-    angle_std = float(np.sqrt(max(np.trace(covariance[1:, 1:]), 0.0)))
+    angle_std = float(np.sqrt(max(_tangent_trace(covariance), 0.0)))
     point = o + range_est * ez
     incidence = float(np.arccos(min(max(normal @ ez, -1.0), 1.0)))
     sight = point - T_C[:3, 3]
@@ -544,7 +556,7 @@ def measure_cross(
         "covariance": covariance,
         "budget": budget,
     }
-    noise_angle = math.sqrt(max(np.trace(budget["stripe"][1:, 1:]), 0.0))
+    noise_angle = math.sqrt(max(_tangent_trace(budget["stripe"]), 0.0))
     if noise_angle > math.radians(max_angle_std_deg):
         return _invalid(
             f"uncertain: the normal's standard deviation from the stripe noise {np.degrees(noise_angle):.2f} "
