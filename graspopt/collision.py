@@ -348,7 +348,8 @@ class _FingerGeometries:
                 kinematics, data = thread_data(hand)
                 pin.updateGeometryPlacements(hand.model, kinematics, hand.collision_model, data, q)
                 placed.append(data)
-            placements = np.array([placed[0].oMg[i].homogeneous for i in self.indices])
+            placed_geometries = placed[0].oMg
+            placements = np.array([placed_geometries[i].homogeneous for i in self.indices])
             posed = _Posed(placements, self.local_centres)
             if len(self.postures) >= _POSTURES_KEPT:
                 try:
