@@ -641,9 +641,10 @@ def _stripe_pixels(caster, blockers, T_L, T_C, camera, errors, window, fan_deg, 
     k_centre = int(np.searchsorted(cand, centre))
     if not in_view[k_centre]:
         return "outside_image: the crossing point is outside the camera image or behind it"
-    cand, sight, dist = cand[in_view], sight[in_view], dist[in_view]
-    pixels, contrast = pixels[in_view], contrast[in_view]
-    k_centre = int(np.searchsorted(cand, centre))
+    if not in_view.all():  # usually all are: no selection
+        cand, sight, dist = cand[in_view], sight[in_view], dist[in_view]
+        pixels, contrast = pixels[in_view], contrast[in_view]
+        k_centre = int(np.searchsorted(cand, centre))
     sight /= dist[:, None]
     first, source, _ = first_distances_among(scene, np.broadcast_to(c, sight.shape), sight)
     seen = first >= dist - (1e-6 + 1e-5 * dist)
@@ -652,10 +653,11 @@ def _stripe_pixels(caster, blockers, T_L, T_C, camera, errors, window, fan_deg, 
         return f"occluded: the crossing point is hidden from the camera by {by}"
 
     # 3. Noisy stripe centres: noisier where the stripe is dimmer (shot noise).
-    pixels = pixels[seen]
-    sigma = errors.stripe_px / np.sqrt(np.maximum(contrast[seen], 1e-3))
-    k_centre = int(np.searchsorted(cand[seen], centre))
-    which = stripe[cand[seen]]
+    if not seen.all():
+        pixels, contrast, cand = pixels[seen], contrast[seen], cand[seen]
+        k_centre = int(np.searchsorted(cand, centre))
+    sigma = errors.stripe_px / np.sqrt(np.maximum(contrast, 1e-3))
+    which = stripe[cand]
     if errors.stripe_px > 0:
         pixels = pixels + gen.normal(size=pixels.shape) * sigma[:, None]
     return pixels, sigma, which, k_centre
