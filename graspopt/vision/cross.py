@@ -288,6 +288,8 @@ def _stripe_fit(u, w, sens, sigma, window, abs_tol, min_points, grazing):
 def _hit_normals(casters, source, faces):
     """The outward normals ``(k, 3)`` of hit faces ``faces (k,)`` of casters ``source (k,)`` (NaN where
     nothing is hit, ``source`` -1), as :func:`first_hits_among` reports the hits."""
+    if (source == 0).all():  # usually: all on the object
+        return casters[0].face_normals[faces]
     normals = np.full((len(faces), 3), np.nan)
     for k, caster in enumerate(casters):
         on = source == k
