@@ -65,6 +65,22 @@ def test_camera_projection_round_trip_and_image_bounds():
         Camera(fx=-1.0)
 
 
+def test_camera_projection_is_its_formula_bit_for_bit():
+    """Camera.project and back_project, computed in place, give the bits of their formulas
+    ``(f_x x / z + c_x, f_y y / z + c_y)`` and ``((u - c_x) / f_x, (v - c_y) / f_y, 1)`` written out."""
+    cam = Camera(width=320, height=240, fx=412.3, fy=398.7, cx=161.1, cy=118.9)
+    rng = np.random.default_rng(5)
+    pts = np.column_stack([rng.uniform(-0.05, 0.05, (500, 2)), rng.uniform(0.01, 0.3, 500)])
+    px, depth = cam.project(pts)
+    x, y, z = pts.T
+    np.testing.assert_array_equal(px, np.column_stack([cam.fx * x / z + cam.cx, cam.fy * y / z + cam.cy]))
+    np.testing.assert_array_equal(depth, z)
+    rays = cam.back_project(px)
+    u, v = px.T
+    expected = np.column_stack([(u - cam.cx) / cam.fx, (v - cam.cy) / cam.fy, np.ones(500)])
+    np.testing.assert_array_equal(rays, expected)
+
+
 def test_look_at_and_rig_poses():
     target = np.array([0.01, 0.02, 0.03])
     laser, cam = rig_poses(target, [1.0, 0.2, -0.1], 0.1, 0.05, roll=0.4)
@@ -1589,6 +1605,8 @@ def test_aimings_reuse_what_the_grasping_fingers_do_not_change(paper_hand, monke
 def test_twisted_pose_is_the_exponential_of_the_twist():
     """The one twist of a sensor pose (calibration and encoder errors, the pose Jacobians, the stripe
     ends) against scipy's rotation vector, and a quarter turn about z with a known answer."""
+    import math
+
     from scipy.spatial.transform import Rotation
 
     from graspopt.vision.camera import twisted_pose
@@ -1602,6 +1620,13 @@ def test_twisted_pose_is_the_exponential_of_the_twist():
             moved[:3, :3], Rotation.from_rotvec(twist[3:]).as_matrix() @ T[:3, :3], atol=1e-14
         )
         np.testing.assert_allclose(moved[:3, 3], T[:3, 3] + twist[:3], atol=1e-15)
+        # Rodrigues' formula written out with NumPy's scalars: the same bits.
+        w = twist[3:]
+        angle = math.sqrt(w @ w)
+        k = w / angle
+        K = np.array([[0.0, -k[2], k[1]], [k[2], 0.0, -k[0]], [-k[1], k[0], 0.0]])
+        R = np.eye(3) + math.sin(angle) * K + (1.0 - math.cos(angle)) * K @ K
+        np.testing.assert_array_equal(moved[:3, :3], R @ T[:3, :3])
     quarter = twisted_pose(np.eye(4), [0, 0, 0, 0, 0, np.pi / 2])
     np.testing.assert_allclose(quarter[:3, :3] @ [1.0, 0, 0], [0, 1.0, 0], atol=1e-15)
     np.testing.assert_array_equal(twisted_pose(T, np.zeros(6)), T)
@@ -1761,41 +1786,52 @@ def test_vision_surface_asks_reach_only_where_kept_and_keeps_what_the_full_tiers
 # ------------------------------------------------- the sensing fingers clear of the other fingers
 
 
-def test_sensing_clashes_agree_with_coal_distances(paper_hand):
-    """graspopt.collision.sensing_clashes against coal's distance between every pair of a sensing
-    finger's geometry and another finger's, at random configurations (an independent computation:
-    no broad phase); and a known clash, the laser's mast inside finger 3 bent out over the ring."""
+def _coal_clashes(hand, q, sensor, other_sensors=True):
+    """The clashes of sensing finger ``sensor`` at ``q`` from coal's distance between every pair of its
+    geometries and another finger's (no broad phase, nothing kept), in the model's order."""
     import coal
     import pinocchio as pin
 
-    from graspopt.collision import carried_geometries, sensing_clashes
+    from graspopt.collision import carried_geometries
 
-    hand = paper_hand
     model = hand.collision_model
     data = model.createData()
     geoms = list(model.geometryObjects)
     owned = {n: carried_geometries(hand, geoms, s) for n, s in {**hand.fingers, **hand.sensors}.items()}
+    pin.updateGeometryPlacements(hand.model, hand.model.createData(), model, data, q)
+    others = set().union(
+        *(g for n, g in owned.items() if n != sensor and (other_sensors or n in hand.fingers))
+    )
+    expected = []
+    for i in sorted(owned[sensor]):
+        for j in sorted(others):
+            Mi, Mj = data.oMg[i], data.oMg[j]
+            d = coal.distance(
+                geoms[i].geometry,
+                coal.Transform3s(Mi.rotation, Mi.translation),
+                geoms[j].geometry,
+                coal.Transform3s(Mj.rotation, Mj.translation),
+                coal.DistanceRequest(),
+                coal.DistanceResult(),
+            )
+            if d <= 0:
+                expected.append(f"{geoms[i].name}/{geoms[j].name}")
+    return expected
+
+
+def test_sensing_clashes_agree_with_coal_distances(paper_hand):
+    """graspopt.collision.sensing_clashes against coal's distance between every pair of a sensing
+    finger's geometry and another finger's, at random configurations (an independent computation:
+    no broad phase); and a known clash, the laser's mast inside finger 3 bent out over the ring."""
+    from graspopt.collision import sensing_clashes
+
+    hand = paper_hand
     rng = np.random.default_rng(0)
     clashing = 0
     for _ in range(60):
         q = rng.uniform(hand.lower, hand.upper)
-        pin.updateGeometryPlacements(hand.model, hand.model.createData(), model, data, q)
         for sensor in hand.sensors:
-            expected = []
-            others = set().union(*(g for n, g in owned.items() if n != sensor))
-            for i in sorted(owned[sensor]):
-                for j in sorted(others):
-                    Mi, Mj = data.oMg[i], data.oMg[j]
-                    d = coal.distance(
-                        geoms[i].geometry,
-                        coal.Transform3s(Mi.rotation, Mi.translation),
-                        geoms[j].geometry,
-                        coal.Transform3s(Mj.rotation, Mj.translation),
-                        coal.DistanceRequest(),
-                        coal.DistanceResult(),
-                    )
-                    if d <= 0:
-                        expected.append(f"{geoms[i].name}/{geoms[j].name}")
+            expected = _coal_clashes(hand, q, sensor)
             assert sensing_clashes(hand, q, sensor) == expected
             clashing += bool(expected)
     assert clashing >= 5  # the random configurations do meet clashes
@@ -1808,6 +1844,35 @@ def test_sensing_clashes_agree_with_coal_distances(paper_hand):
     assert sensing_clashes(hand, q, "laser", other_sensors=False) == []
     with pytest.raises(GraspError, match="unknown sensing finger 'nose'"):
         sensing_clashes(hand, q, "nose")
+
+
+def test_sensing_clashes_from_kept_finger_postures(paper_hand):
+    """The fingers' geometries placed once per posture of their own joints and kept: one finger moved
+    at a time, back and forth among a few postures (the others' kept placements reused), the clashes
+    are coal's at each configuration, for both sensing fingers with and without the other."""
+    from graspopt.collision import sensing_clashes
+
+    hand = paper_hand
+    rng = np.random.default_rng(3)
+    fingers = [*hand.fingers, *hand.sensors]
+    q = hand.neutral()
+    postures = {
+        f: [q[hand.finger_dofs(f)], *rng.uniform(hand.lower, hand.upper, (2, len(q)))[:, hand.finger_dofs(f)]]
+        for f in fingers
+    }
+    # The laser's mast inside finger 3 (the known clash of the test above) among them.
+    postures["laser"][1][:2] = 1.23, q[hand.finger_dofs("laser")[1]]
+    postures["finger3"][1][:2] = 0.2, -0.52
+    clashing = clear = 0
+    for _ in range(60):
+        finger = fingers[rng.integers(len(fingers))]
+        q[hand.finger_dofs(finger)] = postures[finger][rng.integers(3)]
+        for sensor in hand.sensors:
+            for other_sensors in (True, False):
+                expected = _coal_clashes(hand, q, sensor, other_sensors)
+                assert sensing_clashes(hand, q, sensor, other_sensors) == expected
+                clashing, clear = clashing + bool(expected), clear + (not expected)
+    assert clashing >= 5 and clear >= 5
 
 
 def test_ring_carriages_pass_the_grasping_fingers_bases(paper_hand):
