@@ -14,6 +14,14 @@ import numpy as np
 
 from .result import Rejection
 
+# The eye's (ring, bend) posture grid the planner aims on: half the resolution of the sensor's
+# default (72, 19). On random 000-019 (paper hand, both methods) it takes 8-10 % less CPU time over the
+# vision plans, with the same grasps and fewer failed measurements (incircle's vision_failed
+# evaluations 22 -> 16, SOCP's 17 -> 15): the best-scored postures :func:`graspopt.vision.aimings`
+# tries are spread wider, so fewer of them share one occluded view. The median normal error of the
+# grasps' measurements rises from 0.28 to 0.30 deg.
+_EYE_GRID = (36, 10)
+
 
 class Sensing:
     """Measurements of contact points on the placed object, cached per placement and contact.
@@ -64,7 +72,14 @@ class Sensing:
                 # beams), the sensing fingers' last one.
                 start = merge_sensing(self.hand, q, q_sense)
                 m, q_sense, why = measure_contact(
-                    self.hand, target, placed, start, errors=self.errors, rng=self.rng, normal=normal
+                    self.hand,
+                    target,
+                    placed,
+                    start,
+                    errors=self.errors,
+                    rng=self.rng,
+                    normal=normal,
+                    eye_grid=_EYE_GRID,
                 )
                 cached = self._measured[key] = (
                     (m, q_sense.copy()) if m is not None else Rejection("vision_failed", f"{i}: {why}")
