@@ -304,7 +304,7 @@ def test_demo_view_serves_the_demo_grasp(tmp_path, demo):
             proc.communicate()
     assert proc.returncode == 0 and "Traceback" not in err, err
     report = "".join(lines)
-    assert f"chosen g = {demo[2].intensity:.4g} N" in report  # the grasp the viewer tests look at (as printed)
+    assert f"chosen g = {demo[2].intensity:.4g} N" in report  # the viewer tests' grasp, as the CLI prints it
     assert out.strip() == ""  # nothing after the URL: no viser banner, no "Server stopped"
 
 
